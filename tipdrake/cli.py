@@ -1,0 +1,60 @@
+"""The `tipdrake` console script.
+
+Each subcommand lives in its own module under tipdrake.commands and exposes
+`register(subparsers)`; heavy imports (Drake, OpenCV) happen inside the handlers so that
+`tipdrake --help` and `tipdrake estimate` start fast. Every handler returns an exit code;
+user errors are raised as `UsageError` and printed as one line (exit code 2, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from tipdrake.errors import UsageError
+
+# Order is the order shown in `tipdrake --help`.
+_COMMAND_MODULES = (
+    "simulate",
+    "estimate",
+    "reproduce",
+    "run",
+    "egm_sim",
+    "calibrate_camera",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tipdrake",
+        description="Estimate an object's CoM height, mass and toppling angle from one "
+        "sub-critical push-retract tipping experiment.",
+    )
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in _COMMAND_MODULES:
+        try:
+            module = importlib.import_module(f"tipdrake.commands.{name}")
+        except ModuleNotFoundError as e:
+            if e.name == f"tipdrake.commands.{name}":
+                continue  # that command is not part of this build
+            raise
+        module.register(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except UsageError as e:
+        print(f"tipdrake {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"tipdrake {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
