@@ -51,6 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as e:
         print(f"tipdrake {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"tipdrake {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"tipdrake {args.command}: interrupted", file=sys.stderr)
         return 130

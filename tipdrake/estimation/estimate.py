@@ -1,0 +1,303 @@
+"""From one trial to (m, z_c, theta*) for the push, the retract and both combined.
+
+This is the single code path used offline (`tipdrake estimate`) and online (the estimator
+LeafSystem re-runs it on the samples so far). Data that cannot support an estimate is
+refused with a reason instead of being fitted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tipdrake.estimation.conditioning import (
+    FilterSettings,
+    block_all,
+    block_mean,
+    block_size,
+    despike_decimate,
+    smooth,
+)
+from tipdrake.estimation.fit import FitData, FitResult, fit_models
+from tipdrake.estimation.segmentation import Segmentation, segment
+from tipdrake.estimation.tilt import refine_tilt, tag_frames
+from tipdrake.mechanics import face_tangent, pivot_torque, theta_star
+from tipdrake.trial import Trial
+
+MIN_FIT_SAMPLES = 15
+MIN_TILT = np.deg2rad(0.5)
+MIN_FORCE_DROP = 0.10  # the force must fall at least 10 % below its peak: tipping happened
+
+
+@dataclass
+class EstimatorSettings:
+    filters: FilterSettings = field(default_factory=FilterSettings)
+    min_spearman: float = -0.8  # force must fall with the tilt at least this monotonically
+    max_slide_ratio: float = 1.5
+    max_slide_excess: float = 0.003  # m
+
+
+@dataclass
+class Estimate:
+    status: str  # "ok" or "refused"
+    reason: str = ""
+    push: FitResult | None = None
+    retract: FitResult | None = None
+    combined: FitResult | None = None
+    truth: dict | None = None  # {"mass", "z_c", "theta_star"}
+    f_max: float = float("nan")
+    f_safe: float = float("nan")
+    eta: float | None = None
+    fit_ms: float = float("nan")
+    max_theta: float = float("nan")
+    notes: list[str] = field(default_factory=list)
+    # Conditioned series for plots (full length of the trial).
+    series: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def rel_error(self) -> dict | None:
+        if self.truth is None or self.combined is None:
+            return None
+        c = self.combined
+        return {
+            "mass": (c.mass - self.truth["mass"]) / self.truth["mass"],
+            "z_c": (c.z_c - self.truth["z_c"]) / self.truth["z_c"],
+            "theta_star": (c.theta_star - self.truth["theta_star"]) / self.truth["theta_star"],
+        }
+
+    def to_json(self) -> dict:
+        """The DESIGN.md output contract (plus 'notes', an extension)."""
+        out: dict = {"status": self.status}
+        if not self.ok:
+            out["reason"] = self.reason
+        for name in ("push", "retract"):
+            r = getattr(self, name)
+            if r is not None:
+                out[name] = {"mass": r.mass, "z_c": r.z_c, "theta_star": r.theta_star}
+        if self.combined is not None:
+            c = self.combined
+            out["combined"] = {
+                "mass": c.mass,
+                "z_c": c.z_c,
+                "theta_star": c.theta_star,
+                "mass_ci95": list(c.mass_ci95),
+                "z_c_ci95": list(c.z_c_ci95),
+                "theta_star_ci95": list(c.theta_star_ci95),
+            }
+        if self.truth is not None:
+            out["truth"] = dict(self.truth)
+        rel = self.rel_error()
+        if rel is not None:
+            out["rel_error"] = rel
+        out.update(
+            {
+                "f_max": _num(self.f_max),
+                "f_safe": _num(self.f_safe),
+                "eta": self.eta,
+                "fit_ms": _num(self.fit_ms),
+                "max_theta": _num(self.max_theta),
+            }
+        )
+        if self.notes:
+            out["notes"] = list(self.notes)
+        return out
+
+
+def _num(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+class Refused(Exception):
+    """The data cannot support an estimate; the message is the reason."""
+
+
+def estimate(trial: Trial, settings: EstimatorSettings | None = None) -> Estimate:
+    """Estimate from one trial. Never raises on bad data: returns status 'refused'."""
+    settings = settings or EstimatorSettings()
+    start = time.perf_counter()
+    geometry = trial.meta.geometry()
+    truth = None
+    if trial.meta.truth is not None:
+        truth = dict(trial.meta.truth)
+        truth["theta_star"] = theta_star(geometry.d, truth["z_c"])
+    result = Estimate(status="refused", truth=truth, eta=trial.meta.eta)
+    try:
+        _run(trial, settings, result)
+        result.status = "ok"
+    except Refused as e:
+        result.reason = str(e)
+    result.fit_ms = (time.perf_counter() - start) * 1e3
+    return result
+
+
+def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
+    geometry = trial.meta.geometry()
+    g, d = geometry.gravity, geometry.d
+    fs = trial.sample_rate
+    fl = settings.filters
+    # The fit grid: despiked, block-averaged samples at fl.fit_rate_hz.
+    block = block_size(fs, fl)
+    t = block_mean(trial.t, block)
+    rate = fs / block
+    force_raw = despike_decimate(trial.force, fs, fl)
+    p = block_mean(trial.p, block)
+    try:
+        seg = segment(t, force_raw, p, geometry.push_direction)
+    except ValueError as e:
+        raise Refused(str(e)) from None
+    if seg.baseline_from == "none":
+        out.notes.append("no force samples out of contact: the log's tare is trusted as is")
+    force = smooth(force_raw, rate, fl) - seg.baseline
+    mag = np.linalg.norm(force, axis=1)
+    p_O = geometry.to_pivot_frame(p)
+    tau = pivot_torque(geometry, p, force)
+    normal = np.where(_in(seg.contact, len(t)), mag, 0.0)
+
+    # Tag frames: rest (out of contact, with margin) and tipping windows, by time.
+    frames = tag_frames(trial.theta, trial.fresh)
+    t_fr, th_fr = trial.t[frames], trial.theta[frames]
+    margin = 0.2
+    rest = (t_fr < t[seg.contact[0]] - margin) | (t_fr > t[seg.contact[1] - 1] + margin)
+    tip_fr = ((t_fr >= t[seg.push[0]]) & (t_fr < t[seg.push[1] - 1])) | (
+        (t_fr >= t[seg.retract[0]]) & (t_fr < t[seg.retract[1] - 1])
+    )
+    fresh_grid = block_all(trial.fresh, block)
+    theta_fill = np.interp(trial.t, t_fr, th_fr) if len(frames) else np.zeros(len(trial))
+    fallback = smooth(block_mean(theta_fill, block), rate, fl)
+    tilt = refine_tilt(t_fr, th_fr, rest, tip_fr, t, p_O[:, 0], p_O[:, 2], normal, fallback)
+    if tilt.note:
+        out.notes.append(tilt.note)
+    theta = tilt.theta
+    f_t = np.einsum("ij,ij->i", force, face_tangent(geometry, theta))
+
+    out.f_max = float(mag[seg.push[0]])
+    if out.eta is not None:
+        out.f_safe = out.eta * out.f_max
+    push_idx = np.arange(*seg.push)
+    out.max_theta = float(np.max(theta[seg.contact[0] : seg.contact[1]]))
+    out.series = {
+        "t": t,
+        "theta": theta,
+        "tau": tau,
+        "force": mag,
+        "f_t": f_t,
+        "push": seg.push,
+        "retract": seg.retract,
+        "contact": seg.contact,
+        "tilt_source": tilt.source,
+    }
+    _check(settings, theta, mag, push_idx, p_O)
+
+    usable = fresh_grid if tilt.source == "tag" else np.ones(len(t), bool)
+    systematic = [
+        (s_i, float(se))
+        for s_i, se in zip(_baseline_sensitivity(geometry, p).T, seg.baseline_se, strict=True)
+    ]
+    slope = _model_slope(theta, tau, seg)
+    systematic.append(
+        (
+            slope,
+            tilt.zero_se
+            if tilt.source == "kinematic"
+            else tilt.tag_noise / np.sqrt(max(1, int(rest.sum()))),
+        )
+    )
+    if tilt.source == "kinematic" and np.isfinite(tilt.standoff_se):
+        rho = np.hypot(p_O[:, 0], p_O[:, 2])
+        u = np.clip(tilt.standoff, -0.999 * rho, 0.999 * rho)
+        systematic.append((slope / np.sqrt(rho**2 - u**2), tilt.standoff_se))
+    data = FitData(theta, tau, f_t, systematic)
+
+    push_sel = np.arange(*seg.push)[usable[seg.push[0] : seg.push[1]]]
+    retract_sel = np.arange(*seg.retract)[usable[seg.retract[0] : seg.retract[1]]]
+    for name, sel in (("push", push_sel), ("retract", retract_sel)):
+        if len(sel) < MIN_FIT_SAMPLES:
+            raise Refused(
+                f"too few samples in the tipping part of the {name} ({len(sel)} at "
+                f"{rate:.0f} Hz; need {MIN_FIT_SAMPLES})"
+            )
+    try:
+        out.push, out.retract, out.combined = fit_models(
+            [
+                (data.subset(push_sel), False),
+                (data.subset(retract_sel), False),
+                (data.subset(np.concatenate([push_sel, retract_sel])), True),
+            ],
+            d,
+            g,
+        )
+    except (ValueError, np.linalg.LinAlgError) as e:
+        raise Refused(f"fit failed: {e}") from None
+    c = out.combined
+    if c.z_c <= 1.01e-5 or c.mass <= 1.01e-5:
+        raise Refused("fit ran into its bounds (non-physical mass or CoM height)")
+
+
+def _model_slope(theta: np.ndarray, tau: np.ndarray, seg: Segmentation) -> np.ndarray:
+    """d tau / d theta of the model, from a linear fit over the tipping samples: how a tilt
+    error moves the torque the fit expects (used to carry tilt errors into the CI)."""
+    sel = np.r_[seg.push[0] : seg.push[1], seg.retract[0] : seg.retract[1]]
+    A = np.column_stack([np.cos(theta[sel]), -np.sin(theta[sel])])
+    (a, b), *_ = np.linalg.lstsq(A, tau[sel], rcond=None)
+    return -(a * np.sin(theta) + b * np.cos(theta))
+
+
+def _in(rng: tuple[int, int], n: int) -> np.ndarray:
+    m = np.zeros(n, bool)
+    m[rng[0] : rng[1]] = True
+    return m
+
+
+def _check(settings, theta, mag, push_idx, p_O):
+    """Refuse data that cannot carry an estimate; each reason says what was seen."""
+    if len(push_idx) < 3:
+        raise Refused("no tipping: the force peaked at the reversal (never fell)")
+    f_peak = mag[push_idx[0]]
+    f_low = float(np.min(mag[push_idx]))
+    if f_low > (1.0 - MIN_FORCE_DROP) * f_peak:
+        raise Refused(
+            f"no tipping: the push force never fell below {100 * f_low / f_peak:.0f} % of its "
+            f"peak {f_peak:.2f} N"
+        )
+    th_max = float(np.max(theta[push_idx]))
+    if th_max < MIN_TILT:
+        raise Refused(
+            f"tilt range too small: {np.rad2deg(th_max):.2f} deg (need "
+            f"{np.rad2deg(MIN_TILT):.1f} deg)"
+        )
+    rho = _rank_correlation(theta[push_idx], mag[push_idx])
+    if not np.isfinite(rho) or rho > settings.min_spearman:
+        raise Refused(
+            f"force does not fall monotonically with the tilt during the push (Spearman "
+            f"rho {rho:.2f}, need <= {settings.min_spearman})"
+        )
+    travel = float(p_O[push_idx[-1], 0] - p_O[push_idx[0], 0])
+    explained = float(np.hypot(p_O[push_idx[0], 0], p_O[push_idx[0], 2])) * float(
+        theta[push_idx[-1]] - theta[push_idx[0]]
+    )
+    if (
+        travel > settings.max_slide_ratio * max(explained, 0.0)
+        and travel - explained > settings.max_slide_excess
+    ):
+        raise Refused(
+            f"sliding detected: the fingertip advanced {1e3 * travel:.1f} mm while the tilt "
+            f"explains {1e3 * explained:.1f} mm"
+        )
+
+
+def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Spearman's rho without ties handling (continuous data): scipy.stats.spearmanr costs
+    half a millisecond of input checking, a quarter of the whole estimate's budget."""
+    ra = np.argsort(np.argsort(a)).astype(float)
+    rb = np.argsort(np.argsort(b)).astype(float)
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def _baseline_sensitivity(geometry, p_W: np.ndarray) -> np.ndarray:
+    """d tau / d (force bias along x, y, z of W) per sample: axis . (r x e_i) = (axis x r)_i."""
+    return np.cross(geometry.axis, p_W - geometry.pivot_point)

@@ -1,0 +1,231 @@
+"""Fit (m, z_c) -- and the finger-friction lever -- to torque-tilt data of one trial.
+
+Model (the pivot-axis component of the 3-D torque balance, with the measured torque taken
+about the logged fingertip point):
+    tau = m g (d cos(theta) - z_c sin(theta)) + r f
+where f is the measured force along the face (finger friction) and r the lever between the
+logged point and the true contact (a ball fingertip's radius). Within one phase f is
+proportional to the push force, so r cannot be told apart from (m, z_c) and a single-phase
+fit (r = 0) is biased; friction flips sign between push and retract, so a joint fit
+identifies r and removes the bias.
+
+Steps: a linear least-squares warm start (the model is linear in m d, m z_c, r), outliers
+rejected by the median absolute deviation of its residuals, then scipy's bounded nonlinear
+least squares with a robust loss on (m, z_c, r). The covariance comes from the Jacobian,
+inflated by the residuals' autocorrelation time (filtered samples are not independent) and
+widened by known systematic uncertainties (force baseline, tilt standoff) propagated
+through the same linearisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from tipdrake.estimation.segmentation import robust_sd
+
+Z95 = 1.959964
+
+
+@dataclass
+class FitData:
+    theta: np.ndarray  # (n,) rad
+    tau: np.ndarray  # (n,) N m, measured torque about the pivot axis
+    f_t: np.ndarray  # (n,) N, measured force along the face
+    systematic: list[tuple[np.ndarray, float]] = field(default_factory=list)
+    # each: (d tau_measured / d error, per sample), standard error of that error source
+
+    def subset(self, mask: np.ndarray) -> FitData:
+        return FitData(
+            self.theta[mask],
+            self.tau[mask],
+            self.f_t[mask],
+            [(s[mask], se) for s, se in self.systematic],
+        )
+
+
+@dataclass
+class FitResult:
+    mass: float
+    z_c: float
+    theta_star: float
+    friction_arm: float  # m (0 and fixed when the fit has no friction term)
+    cov: np.ndarray  # (2, 2) covariance of (m, z_c)
+    n: int
+    n_eff: float
+    residual_sd: float  # N m
+    inliers: np.ndarray  # bool mask over the fitted samples
+    d: float
+
+    @property
+    def mass_ci95(self) -> tuple[float, float]:
+        s = float(np.sqrt(self.cov[0, 0]))
+        return self.mass - Z95 * s, self.mass + Z95 * s
+
+    @property
+    def z_c_ci95(self) -> tuple[float, float]:
+        s = float(np.sqrt(self.cov[1, 1]))
+        return self.z_c - Z95 * s, self.z_c + Z95 * s
+
+    @property
+    def theta_star_ci95(self) -> tuple[float, float]:
+        """theta* decreases with z_c: map the z_c interval's ends."""
+        lo, hi = self.z_c_ci95
+        return float(np.arctan2(self.d, hi)), float(np.arctan2(self.d, max(lo, 1e-9)))
+
+
+def _design(theta: np.ndarray, f_t: np.ndarray, with_friction: bool) -> np.ndarray:
+    cols = [np.cos(theta), -np.sin(theta)]
+    if with_friction:
+        cols.append(f_t)
+    return np.column_stack(cols)
+
+
+def autocorrelation_time(resid: np.ndarray, max_lag: int = 50) -> float:
+    """Integrated autocorrelation time 1 + 2 sum(rho_k), summed while rho_k stays above 0.05
+    (filtered, decimated samples are not independent: this is how many samples one
+    independent sample is worth)."""
+    r = resid - resid.mean()
+    var = float(r @ r)
+    lags = min(max_lag, len(r) // 4)
+    if var <= 0 or lags < 1:
+        return 1.0
+    n = len(r)
+    rho = np.correlate(r, r, mode="full")[n : n + lags - 1] / var  # lags 1 .. lags-1
+    below = np.flatnonzero(rho <= 0.05)
+    keep = rho[: below[0]] if len(below) else rho
+    return float(1.0 + 2.0 * keep.sum())
+
+
+@dataclass
+class _Problem:
+    """One model fit inside the stacked least-squares problem."""
+
+    data: FitData
+    with_friction: bool
+    x0: np.ndarray
+    inliers: np.ndarray
+    cols: slice  # its parameters' columns in the stacked vector
+    rows: slice  # its residuals' rows
+
+
+def _warm_start(data: FitData, d: float, g: float, with_friction: bool):
+    """Linear least squares on (m g d, m g z_c[, r]); MAD outlier rejection; refit."""
+    n_par = 3 if with_friction else 2
+    if len(data.tau) < n_par + 5:
+        raise ValueError(f"only {len(data.tau)} samples to fit")
+    A = _design(data.theta, data.f_t, with_friction)
+    coef, *_ = np.linalg.lstsq(A, data.tau, rcond=None)
+    resid = data.tau - A @ coef
+    scale = max(robust_sd(resid), 1e-9 * max(1e-9, float(np.abs(data.tau).max())))
+    inliers = np.abs(resid - np.median(resid)) < 3.5 * scale
+    if inliers.sum() < n_par + 5:
+        inliers[:] = True
+    coef, *_ = np.linalg.lstsq(A[inliers], data.tau[inliers], rcond=None)
+    m0 = max(float(coef[0]) / (g * d), 1e-4)
+    zc0 = float(np.clip(float(coef[1]) / (m0 * g), 1e-4, 5.0))
+    x0 = [m0, zc0] + ([float(np.clip(coef[2], -0.09, 0.09))] if with_friction else [])
+    return np.array(x0), inliers, scale
+
+
+def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list[FitResult]:
+    """Fit several (data, with_friction) models -- push, retract, combined -- at once.
+
+    The models share no parameters, so stacking them into one bounded robust least-squares
+    problem (block-diagonal Jacobian) gives each the solution it would get alone, with
+    scipy's per-call overhead paid once instead of three times.
+    """
+    problems: list[_Problem] = []
+    col = row = 0
+    scales = []
+    for data, with_friction in datasets:
+        x0, inliers, scale = _warm_start(data, d, g, with_friction)
+        n_par, n_res = len(x0), int(inliers.sum())
+        problems.append(
+            _Problem(
+                data, with_friction, x0, inliers, slice(col, col + n_par), slice(row, row + n_res)
+            )
+        )
+        scales.append(scale)
+        col, row = col + n_par, row + n_res
+    arrays = [
+        (
+            np.cos(p.data.theta[p.inliers]),
+            np.sin(p.data.theta[p.inliers]),
+            p.data.tau[p.inliers],
+            p.data.f_t[p.inliers],
+        )
+        for p in problems
+    ]
+    # Residuals in units of each model's noise scale, so one robust f_scale serves all.
+    weights = [1.0 / s for s in scales]
+
+    def residuals(x):
+        out = np.empty(row)
+        for p, (c, s, tau, ft), w in zip(problems, arrays, weights, strict=True):
+            xp = x[p.cols]
+            r = xp[0] * g * (d * c - xp[1] * s) - tau
+            if p.with_friction:
+                r = r + xp[2] * ft
+            out[p.rows] = w * r
+        return out
+
+    def jacobian(x):
+        J = np.zeros((row, col))
+        for p, (c, s, _, ft), w in zip(problems, arrays, weights, strict=True):
+            xp = x[p.cols]
+            J[p.rows, p.cols.start] = w * g * (d * c - xp[1] * s)
+            J[p.rows, p.cols.start + 1] = -w * xp[0] * g * s
+            if p.with_friction:
+                J[p.rows, p.cols.start + 2] = w * ft
+        return J
+
+    lower, upper = [], []
+    for p in problems:
+        lower += [1e-5, 1e-5] + ([-0.1] if p.with_friction else [])
+        upper += [1e4, 10.0] + ([0.1] if p.with_friction else [])
+    x0 = np.concatenate([p.x0 for p in problems])
+    sol = least_squares(
+        residuals,
+        x0,
+        jac=jacobian,
+        bounds=(lower, upper),
+        loss="soft_l1",
+        f_scale=2.0,
+        x_scale="jac",
+    )
+    r_all = residuals(sol.x)
+    J_all = jacobian(sol.x)
+    results = []
+    for p, scale in zip(problems, scales, strict=True):
+        x = sol.x[p.cols]
+        r = r_all[p.rows] * scale
+        J = J_all[p.rows, p.cols] * scale
+        n, n_par = len(r), len(x)
+        s2 = robust_sd(r) ** 2 * n / max(1, n - n_par)
+        tau_int = autocorrelation_time(r)
+        JtJ_inv = np.linalg.pinv(J.T @ J)
+        cov = JtJ_inv * s2 * tau_int
+        # Systematic sources: a known error e shifts tau_measured by sens * e; the fit's
+        # parameters then move by (J^T J)^-1 J^T (sens * e) (least squares is linear there).
+        for sens, se in p.data.systematic:
+            if np.isfinite(se) and se > 0:
+                shift = JtJ_inv @ (J.T @ sens[p.inliers])
+                cov = cov + np.outer(shift, shift) * se**2
+        results.append(
+            FitResult(
+                mass=float(x[0]),
+                z_c=float(x[1]),
+                theta_star=float(np.arctan2(d, x[1])),
+                friction_arm=float(x[2]) if p.with_friction else 0.0,
+                cov=cov[:2, :2],
+                n=n,
+                n_eff=n / tau_int,
+                residual_sd=float(np.sqrt(s2)),
+                inliers=p.inliers,
+                d=d,
+            )
+        )
+    return results

@@ -1,0 +1,179 @@
+"""Find contact, the push and retract phases and the tipping part of each, from the data.
+
+No hand-set indexes: contact is force above the noise floor (estimated from the data), the
+push/retract split is the fingertip's motion reversal along the push direction, and the
+tipping part of each phase is bounded by the force peaks (before the push peak the contact
+is still loading at theta ~ 0; after the retract peak the object rests and the finger
+unloads). The force baseline (bias + drift left after the tare) is fitted on the samples
+out of contact, before and after, and removed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+_MAD_TO_SD = 1.4826
+
+
+def robust_sd(x: np.ndarray) -> float:
+    """Median absolute deviation scaled to a Gaussian standard deviation."""
+    x = np.asarray(x)
+    return float(_MAD_TO_SD * np.median(np.abs(x - np.median(x))))
+
+
+def white_noise_sd(x: np.ndarray) -> float:
+    """SD of the white noise on a slowly varying signal, from second differences (which
+    cancel the signal's local slope; var(x[i-1] - 2 x[i] + x[i+1]) = 6 sigma^2)."""
+    return robust_sd(np.diff(x, 2)) / np.sqrt(6.0)
+
+
+def _smoothing_window(t: np.ndarray, seconds: float) -> int:
+    fs = (len(t) - 1) / (t[-1] - t[0])
+    return max(3, int(round(seconds * fs)) | 1)
+
+
+def force_noise_sd(force: np.ndarray) -> np.ndarray:
+    """White-noise SD per force axis."""
+    return np.array([white_noise_sd(force[:, i]) for i in range(force.shape[1])])
+
+
+def contact_mask(
+    t: np.ndarray,
+    force: np.ndarray,
+    baseline: np.ndarray | None = None,
+    k_sigma: float = 6.0,
+    noise_sd: np.ndarray | None = None,
+) -> np.ndarray:
+    """Samples where the force (over a 0.1 s mean) departs from the baseline by more than
+    k_sigma times its smoothed noise.
+
+    Without a baseline, the first pass takes the median of the log's first and last 0.2 s
+    (a trial starts before contact and ends after it) and adds their difference (drift) to
+    the threshold.
+    """
+    w = _smoothing_window(t, 0.1)
+    smooth = uniform_filter1d(force, w, axis=0, mode="nearest")
+    sd = (force_noise_sd(force) if noise_sd is None else noise_sd) / np.sqrt(w)
+    drift = 0.0
+    if baseline is None:
+        k = min(len(t) // 10, _smoothing_window(t, 0.2))
+        head, tail = np.median(smooth[:k], axis=0), np.median(smooth[-k:], axis=0)
+        baseline = 0.5 * (head + tail)
+        drift = 0.5 * float(np.linalg.norm(head - tail))
+    excess = np.linalg.norm(smooth - baseline, axis=1)
+    threshold = k_sigma * float(np.linalg.norm(sd)) + drift + 1e-3
+    return excess > threshold
+
+
+def _longest_run(mask: np.ndarray, bridge: int) -> tuple[int, int] | None:
+    """[start, stop) of the longest run of True, bridging gaps of up to `bridge` samples."""
+    idx = np.flatnonzero(mask)
+    if len(idx) == 0:
+        return None
+    breaks = np.flatnonzero(np.diff(idx) > bridge + 1)
+    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+    stops = np.concatenate([idx[breaks], [idx[-1]]]) + 1
+    k = int(np.argmax(stops - starts))
+    return int(starts[k]), int(stops[k])
+
+
+@dataclass
+class Segmentation:
+    """Index ranges into the trial's samples ([start, stop))."""
+
+    contact: tuple[int, int]
+    reversal: int  # first sample of the retract (fingertip furthest along the push)
+    push: tuple[int, int]  # tipping part of the push: force peak -> reversal
+    retract: tuple[int, int]  # tipping part of the retract: reversal -> force peak
+    baseline: np.ndarray  # (N, 3) force bias + drift removed from the data
+    baseline_se: np.ndarray  # (3,) standard error of that baseline in contact, N
+    baseline_from: str  # "before+after", "before", "after" or "none"
+    rest: np.ndarray  # (N,) bool: at rest out of contact (for zeroing the tilt)
+
+
+def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarray) -> Segmentation:
+    """Segment one push-retract trial (any sample rate; the estimator passes its decimated
+    grid). Raises ValueError with a reason if it cannot."""
+    n = len(t)
+    w = _smoothing_window(t, 0.05)
+    bridge = _smoothing_window(t, 0.05)
+    noise = force_noise_sd(force)
+    first = contact_mask(t, force, noise_sd=noise)
+    run = _longest_run(first, bridge)
+    if run is None:
+        raise ValueError("no contact found: the force never rises above the noise floor")
+    margin = _smoothing_window(t, 0.1)
+    free = np.ones(n, bool)
+    free[max(0, run[0] - margin) : min(n, run[1] + margin)] = False
+    before = free & (np.arange(n) < run[0])
+    after = free & (np.arange(n) >= run[1])
+    min_free = _smoothing_window(t, 0.2)
+    baseline, se, source = _fit_baseline(t, force, before, after, min_free)
+    corrected = force - baseline
+    again = contact_mask(t, corrected, baseline=np.zeros(3), noise_sd=noise)
+    contact = _longest_run(again, bridge) or run
+
+    s = (p - p[contact[0]]) @ push_dir
+    s_smooth = uniform_filter1d(s, w, mode="nearest")
+    c0, c1 = contact
+    reversal = c0 + int(np.argmax(s_smooth[c0:c1]))
+    if reversal <= c0 + 1 or reversal >= c1 - 2:
+        raise ValueError(
+            "no push-retract reversal inside the contact (the finger must push, then retract "
+            "while still touching)"
+        )
+    # Tipping starts at the push's force peak and ends at the retract's, both in the first
+    # half of the finger's travel (the retract's friction flip can make the force at the
+    # reversal larger than at touch-down, so the peaks are looked for near theta ~ 0).
+    mag = np.linalg.norm(uniform_filter1d(corrected, w, axis=0, mode="nearest"), axis=1)
+    near = s_smooth < 0.5 * (s_smooth[c0] + s_smooth[reversal])
+    push_near = np.flatnonzero(near[c0:reversal]) + c0
+    retract_near = np.flatnonzero(near[reversal:c1]) + reversal
+    if len(push_near) == 0 or len(retract_near) == 0:
+        raise ValueError("the fingertip did not travel while in contact")
+    push_peak = int(push_near[np.argmax(mag[push_near])])
+    retract_peak = int(retract_near[np.argmax(mag[retract_near])])
+    rest = free.copy()
+    return Segmentation(
+        contact=contact,
+        reversal=reversal,
+        push=(push_peak, reversal),
+        retract=(reversal, retract_peak + 1),
+        baseline=baseline,
+        baseline_se=se,
+        baseline_from=source,
+        rest=rest,
+    )
+
+
+def _fit_baseline(t, force, before, after, min_free):
+    """Force bias + linear drift from the out-of-contact samples before and after contact.
+
+    With samples on both sides a line per axis (bias and drift) is fitted; with one side a
+    constant. The returned standard error of the baseline inside the contact has a white
+    part (noise / sqrt(n)) and a slow part: the spread of 0.2 s means of the residuals, a
+    measure of the wander a line cannot follow, which the contact sees too.
+    """
+    n_b, n_a = int(before.sum()), int(after.sum())
+    if n_b >= min_free and n_a >= min_free:
+        sel, source = before | after, "before+after"
+        tt = t[sel]
+        A = np.column_stack([np.ones_like(tt), tt - tt.mean()])
+        coef, *_ = np.linalg.lstsq(A, force[sel], rcond=None)
+        baseline = coef[0] + np.outer(t - tt.mean(), coef[1])
+    elif n_b >= min_free or n_a >= min_free:
+        sel = before if n_b >= min_free else after
+        source = "before" if n_b >= min_free else "after"
+        baseline = np.tile(force[sel].mean(0), (len(t), 1))
+    else:
+        return np.zeros_like(force), np.full(3, np.nan), "none"
+    resid = force[sel] - baseline[sel]
+    k = max(1, min_free)
+    m = (len(resid) // k) * k
+    chunk_means = resid[:m].reshape(-1, k, 3).mean(axis=1)
+    slow = chunk_means.std(axis=0) if len(chunk_means) > 1 else np.zeros(3)
+    se = np.sqrt(resid.var(axis=0) / len(resid) + slow**2)
+    return baseline, se, source

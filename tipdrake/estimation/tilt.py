@@ -1,0 +1,117 @@
+"""The tilt theta used by the fit: zeroed at rest, and refined by the contact kinematics.
+
+A tag tracker gives theta at 25-30 Hz with 0.1-0.4 deg of noise and some latency. But while
+the ball fingertip stays on a planar face the tilt is a function of where the fingertip
+is, which forward kinematics measures far better:
+    theta = atan2(x, z) + asin((c - k N) / hypot(x, z))     (x, z: ball centre in {O})
+with c the face's standoff from the pivot plus the ball radius and k the contact
+compliance. Fitting the two constants to all tag frames of a trial and then using the
+kinematic tilt removes most of the tag noise and latency from the regressor. The fit is
+checked: if the tag disagrees with the kinematics beyond its own noise (a curved face, a
+fingertip that slipped, an object that slid or yawed) the smoothed tag tilt is used instead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+from tipdrake.estimation.segmentation import white_noise_sd
+
+
+@dataclass
+class TiltEstimate:
+    theta: np.ndarray  # (N,) rad, the tilt the fit uses
+    source: str  # "kinematic" or "tag"
+    zero_offset: float  # rad, tag reading at rest, removed
+    tag_noise: float  # rad, white noise SD of the tag frames
+    standoff: float = float("nan")  # m, c
+    compliance: float = float("nan")  # m/N, k
+    standoff_se: float = float("nan")
+    residual_lowfreq: float = float("nan")  # rad, RMS of the smoothed tag - kinematic residual
+    zero_se: float = float("nan")  # rad, standard error of the tag's rest zero
+    note: str = ""
+
+
+def tag_frames(theta: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+    """Indexes of samples where a new camera frame arrived (held values repeat between)."""
+    change = np.ones(len(theta), bool)
+    change[1:] = theta[1:] != theta[:-1]
+    return np.flatnonzero(change & fresh)
+
+
+def refine_tilt(
+    t_frames: np.ndarray,
+    theta_frames: np.ndarray,
+    rest: np.ndarray,
+    tipping: np.ndarray,
+    t_grid: np.ndarray,
+    x_grid: np.ndarray,
+    z_grid: np.ndarray,
+    n_grid: np.ndarray,
+    fallback_grid: np.ndarray,
+) -> TiltEstimate:
+    """Zero the tag tilt at rest, fit the contact kinematics to it, pick the better tilt.
+
+    Frames (times, tilts; `rest` and `tipping` flag frames out of contact and in the tipping
+    part of the trial) are compared with the ball centre's (x, z) in {O} and the contact
+    force n on the estimator's grid; the result is on that grid. `fallback_grid` is the tag
+    tilt on the grid, used when the kinematics do not explain the tag.
+    """
+    offset = float(np.median(theta_frames[rest])) if rest.any() else 0.0
+    noise = white_noise_sd(theta_frames) if len(theta_frames) > 10 else float("nan")
+    fallback = fallback_grid - offset
+    if tipping.sum() < 10:
+        return TiltEstimate(
+            fallback, "tag", offset, noise, note="too few tag frames to fit the contact kinematics"
+        )
+    tf = t_frames[tipping]
+    x, z, n = (np.interp(tf, t_grid, v) for v in (x_grid, z_grid, n_grid))
+    y = theta_frames[tipping] - offset
+    rho = np.hypot(x, z)
+    base = np.arctan2(x, z)
+    # Gauss-Newton on two parameters, vectorised: a handful of iterations converge and cost
+    # microseconds, where scipy.optimize's per-call overhead would dominate the budget.
+    c, k = float(np.median(rho * np.sin(y - base))), 0.0
+    for _ in range(8):
+        u = np.clip(c - k * n, -0.999 * rho, 0.999 * rho)
+        g = 1.0 / np.sqrt(rho**2 - u**2)
+        J = np.column_stack([g, -g * n])
+        r = y - (base + np.arcsin(u / rho))
+        step = np.linalg.solve(J.T @ J + 1e-12 * np.eye(2), J.T @ r)
+        c, k = c + step[0], k + step[1]
+        if abs(step[0]) < 1e-9:
+            break
+    u = np.clip(c - k * n, -0.999 * rho, 0.999 * rho)
+    resid = y - (base + np.arcsin(u / rho))
+    s2 = float(resid @ resid) / max(1, len(resid) - 2)
+    JtJ = J.T @ J
+    c_se = float(np.sqrt(s2 * np.linalg.inv(JtJ)[0, 0])) if np.linalg.cond(JtJ) < 1e12 else np.inf
+    # Low-frequency residual: what averaging over ~0.5 s of frames leaves.
+    rate = len(tf) / max(1e-9, float(tf[-1] - tf[0]))
+    m = int(np.clip(round(0.5 * rate), 1, len(resid)))
+    low_rms = float(np.sqrt(np.mean(uniform_filter1d(resid, m, mode="nearest") ** 2)))
+    white = noise if np.isfinite(noise) else 0.0
+    tolerance = max(np.deg2rad(0.15), 0.03 * float(np.ptp(y)), 3.0 * white / np.sqrt(m))
+    if low_rms > tolerance:
+        return TiltEstimate(
+            fallback,
+            "tag",
+            offset,
+            noise,
+            c,
+            k,
+            c_se,
+            low_rms,
+            note=f"tag and contact kinematics disagree by {np.rad2deg(low_rms):.2f} deg "
+            "(curved face, slip or yaw): using the smoothed tag tilt",
+        )
+    rho_g = np.hypot(x_grid, z_grid)
+    u_g = np.clip(c - k * n_grid, -0.999 * rho_g, 0.999 * rho_g)
+    theta_kin = np.arctan2(x_grid, z_grid) + np.arcsin(u_g / rho_g)
+    theta_kin = np.where(n_grid > 0, np.maximum(theta_kin, 0.0), 0.0)
+    # The tag's zero is known only to noise / sqrt(rest frames); the standoff fit inherits it.
+    zero_se = white / np.sqrt(max(1, int(rest.sum())))
+    return TiltEstimate(theta_kin, "kinematic", offset, noise, c, k, c_se, low_rms, zero_se=zero_se)

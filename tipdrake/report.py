@@ -1,0 +1,53 @@
+"""Plain-text tables of an estimate for the terminal (shared by estimate and simulate)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tipdrake.estimation.estimate import Estimate
+
+
+def _ci(lo_hi, scale=1.0, fmt="{:.4f}") -> str:
+    lo, hi = lo_hi
+    return "[" + fmt.format(lo * scale) + ", " + fmt.format(hi * scale) + "]"
+
+
+def estimate_table(est: Estimate, label: str = "") -> str:
+    """Push, retract and combined (with 95 % CI), truth and relative error when known."""
+    lines = []
+    if label:
+        lines.append(label)
+    if not est.ok:
+        lines.append(f"status: REFUSED — {est.reason}")
+        lines.extend(f"note: {n}" for n in est.notes)
+        return "\n".join(lines)
+    head = f"{'':<10} {'mass (kg)':<26} {'z_c (cm)':<26} {'theta* (deg)':<24}"
+    lines.append(head)
+    for name in ("push", "retract", "combined"):
+        r = getattr(est, name)
+        m, z, t = f"{r.mass:.4f}", f"{100 * r.z_c:.3f}", f"{np.rad2deg(r.theta_star):.3f}"
+        if name == "combined":
+            m += " " + _ci(r.mass_ci95)
+            z += " " + _ci(r.z_c_ci95, 100, "{:.3f}")
+            t += " " + _ci(r.theta_star_ci95, 180 / np.pi, "{:.2f}")
+        lines.append(f"{name:<10} {m:<26} {z:<26} {t:<24}")
+    if est.truth is not None:
+        tr = est.truth
+        lines.append(
+            f"{'truth':<10} {tr['mass']:<26.4f} {100 * tr['z_c']:<26.3f} "
+            f"{np.rad2deg(tr['theta_star']):<24.3f}"
+        )
+        rel = est.rel_error()
+        cells = [f"{100 * rel[k]:+.2f} %" for k in ("mass", "z_c", "theta_star")]
+        lines.append(f"{'rel. error':<10} {cells[0]:<26} {cells[1]:<26} {cells[2]:<24}")
+    tail = f"F_max {est.f_max:.3f} N"
+    if np.isfinite(est.f_safe):
+        tail += f"   F_safe {est.f_safe:.3f} N (eta {est.eta:g})"
+    tail += (
+        f"   max tilt {np.rad2deg(est.max_theta):.2f} deg   tilt from "
+        f"{est.series.get('tilt_source', '?')}   friction lever "
+        f"{1e3 * est.combined.friction_arm:.1f} mm   fit {est.fit_ms:.1f} ms"
+    )
+    lines.append(tail)
+    lines.extend(f"note: {n}" for n in est.notes)
+    return "\n".join(lines)

@@ -1,0 +1,296 @@
+"""Model-based push-retract trials with the DESIGN.md sensor noise model (pure numpy).
+
+The generator is a quasistatic simulation of a ball fingertip pushing a vertical planar face
+of an object that tips about its far bottom edge:
+- kinematics: the ball centre at (x, h) in the pivot frame touches the face rotated by theta
+  when h sin(theta) - x cos(theta) = w + r - delta (face offset w, ball radius r, contact
+  compression delta = N / k_contact), so the tilt follows from the finger's position;
+- before the tilt starts the contact compresses at theta = 0 until N reaches F_tip;
+- finger friction mu N acts along the face, against the face's sliding relative to the
+  finger, with a small elastic (Dahl-like) zone so it flips smoothly when the finger
+  reverses: the push/retract hysteresis of real rigs;
+- torque balance about the pivot axis of the contact force at the contact point against the
+  3-D gravity model gives N at every sample.
+The log records the ball centre (what forward kinematics gives), so the friction force's
+moment arm about the centre (r f) biases a model that ignores it, in opposite directions in
+push and retract, as on the real rig.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tipdrake.mechanics import (
+    STANDARD_GRAVITY,
+    theta_star,
+    tilt_from_contact,
+    tip_onset_force,
+)
+from tipdrake.noise import TiltNoiseConfig, WrenchNoise, WrenchNoiseConfig
+from tipdrake.trial import Trial, TrialMeta
+
+
+@dataclass
+class SyntheticObject:
+    mass: float = 0.658  # kg
+    z_c: float = 0.14624  # m, CoM height above the pivot
+    d: float = 0.0462  # m, pivot line to CoM projection
+    face_offset: float = 0.0924  # m, pivot line to the pushed face at rest
+    push_height: float = 0.28  # m, ball centre above the pivot
+    mu_finger: float = 0.4
+    ball_radius: float = 0.013
+    k_contact: float = 3000.0  # N/m, finger + face compliance
+    name: str = "synthetic"
+
+    @property
+    def theta_star(self) -> float:
+        return theta_star(self.d, self.z_c)
+
+    def f_max(self, g: float = STANDARD_GRAVITY) -> float:
+        return tip_onset_force(
+            self.mass, self.d, self.push_height, self.face_offset, self.mu_finger, g
+        )
+
+
+@dataclass
+class SyntheticConfig:
+    eta: float = 0.1
+    speed: float = 0.005  # m/s, both ways
+    rate_hz: float = 500.0
+    hold_s: float = 1.0  # at rest before contact and after the retract
+    gap: float = 0.002  # m, free travel before contact
+    trigger_latency_s: float = 0.02  # from force <= eta F_max to the reversal
+    friction_slip: float = 2e-4  # m of sliding over which finger friction saturates
+    pivot_point: tuple[float, float, float] = (0.66, 0.0, 0.0)
+    push_yaw: float = 0.0  # rad, push direction's angle from +x of W
+    com_lateral: float = 0.0  # m, CoM offset along the pivot axis (3-D: must not matter)
+    wrench: WrenchNoiseConfig = field(default_factory=WrenchNoiseConfig)
+    tilt: TiltNoiseConfig = field(default_factory=TiltNoiseConfig)
+    log_quaternion: bool = False
+    gravity: float = STANDARD_GRAVITY
+
+
+def _contact_state(obj: SyntheticObject, x: float, h: float, s: float, g: float, d: float):
+    """(theta, N) for the ball centre at (x, h) in {O} and friction state s in [-1, 1].
+
+    Scalar math on purpose: this runs once per sample in a Python loop, where numpy's
+    per-call overhead would dominate.
+    """
+    c0 = obj.face_offset + obj.ball_radius
+    if x <= -c0:
+        return 0.0, 0.0
+    mu, r = obj.mu_finger, obj.ball_radius
+    f_tip = obj.mass * g * d / (h - mu * s * obj.face_offset)
+    n_ramp = obj.k_contact * (x + c0)
+    if n_ramp <= f_tip:
+        return 0.0, n_ramp
+    n, theta = f_tip, 0.0
+    rho, beta = math.hypot(x, h), math.atan2(x, h)
+    for _ in range(50):  # fixed point on the contact compression; contracts fast
+        arg = (c0 - n / obj.k_contact) / rho
+        if not -1.0 <= arg <= 1.0:
+            raise RuntimeError("synthetic trial jammed: the finger wedges the object")
+        theta = beta + math.asin(arg)
+        c, sn = math.cos(theta), math.sin(theta)
+        qx, qz = x + r * c, h - r * sn  # contact point: ball centre + r * inward normal
+        arm_n = qz * c + qx * sn  # e . (q x n_in), n_in = (cos, -sin)
+        arm_t = qz * sn - qx * c  # e . (q x t), t = (sin, cos)
+        torque = obj.mass * g * (d * math.cos(theta) - obj.z_c * math.sin(theta))
+        n_new = max(torque / (arm_n - mu * s * arm_t), 0.0)
+        if abs(n_new - n) < 1e-10:
+            break
+        n = n_new
+    return theta, n
+
+
+def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: int = 0) -> Trial:
+    """One push-retract trial of `obj`, sampled at cfg.rate_hz, with sensor errors."""
+    cfg = cfg or SyntheticConfig()
+    rng = np.random.default_rng(seed)
+    g = cfg.gravity
+    axis_W = np.array([-np.sin(cfg.push_yaw), np.cos(cfg.push_yaw), 0.0])
+    pivot = np.asarray(cfg.pivot_point, dtype=float)
+    x_dir = np.cross(axis_W, [0.0, 0.0, 1.0])
+    com_xy = (pivot - obj.d * x_dir + cfg.com_lateral * axis_W)[:2]
+    meta = TrialMeta(
+        pivot_point=pivot,
+        pivot_axis=axis_W,
+        com_xy=com_xy,
+        gravity=g,
+        eta=cfg.eta,
+        object=obj.name,
+        truth={"mass": obj.mass, "z_c": obj.z_c},
+    )
+    geometry = meta.geometry()
+
+    dt = 1.0 / cfg.rate_hz
+    c0 = obj.face_offset + obj.ball_radius
+    x_start = -c0 - cfg.gap
+    h = obj.push_height
+    th_star = obj.theta_star
+
+    ts, xs, thetas, forces_O, phases = [], [], [], [], []
+    t, x, s = 0.0, x_start, 0.0
+    phase = "hold"
+    trigger_t = None
+    peak = 0.0
+    hold_until = cfg.hold_s
+    max_steps = int(600.0 * cfg.rate_hz)
+    for _ in range(max_steps):
+        theta, n = _contact_state(obj, x, h, s, g, geometry.d)
+        if theta >= th_star:
+            raise RuntimeError("synthetic trial toppled: eta too small for this object")
+        f = -obj.mu_finger * s * n
+        c, sn = math.cos(theta), math.sin(theta)
+        F = (n * c + f * sn, -n * sn + f * c)  # n n_in + f t, (x, z) in {O}
+        ts.append(t)
+        xs.append(x)
+        thetas.append(theta)
+        forces_O.append(F)
+        phases.append(phase)
+        peak = max(peak, n)
+        # Finger motion of the next step.
+        if phase == "hold" and t >= hold_until and trigger_t is None:
+            phase = "approach"
+        if phase == "approach" and n > 0:
+            phase = "push"
+        if phase == "push" and trigger_t is None and theta > 0 and n <= cfg.eta * peak:
+            trigger_t = t
+        v = 0.0
+        if phase in ("approach", "push"):
+            v = cfg.speed
+            if trigger_t is not None and t >= trigger_t + cfg.trigger_latency_s:
+                phase = "retract"
+        if phase == "retract":
+            v = -cfg.speed
+            if x <= x_start:
+                phase, hold_until = "hold", t + cfg.hold_s
+        if phase == "hold" and trigger_t is not None and t >= hold_until:
+            break
+        # The face slides up past the finger while the tilt grows (and down while it falls):
+        # the friction state follows that sliding, saturating after cfg.friction_slip. The
+        # rigid contact geometry gives the sliding direction (the compliant one would feed
+        # the friction state back into itself).
+        dx = v * dt
+        x_next = x + dx
+        if n > 0 and dx != 0.0:
+            th_a = float(tilt_from_contact(x, h, c0))
+            th_b = float(tilt_from_contact(x_next, h, c0))
+            c, sn = math.cos(th_a), math.sin(th_a)
+            qx, qz = x + obj.ball_radius * c, h - obj.ball_radius * sn
+            slide = (th_b - th_a) * (qz * sn - qx * c) - dx * sn
+            s = float(np.clip(s + slide / cfg.friction_slip, -1.0, 1.0))
+        x = x_next
+        t += dt
+    else:
+        raise RuntimeError("synthetic trial did not finish in 600 s")
+
+    t_arr = np.array(ts)
+    x_O = np.array(xs)
+    F_O = np.array(forces_O)
+    theta_true = np.array(thetas)
+    R_WO = geometry.R_WO
+    p_O = np.column_stack([x_O, np.zeros_like(x_O), np.full_like(x_O, h)])
+    p_W = pivot + p_O @ R_WO.T
+    F_W = np.column_stack([F_O[:, 0], np.zeros(len(F_O)), F_O[:, 1]]) @ R_WO.T
+    noise = WrenchNoise(cfg.wrench, rng)
+    force_meas = F_W + noise.sample(t_arr)[:, 3:]
+
+    theta_log, visible, frame_id = _tag_samples(t_arr, theta_true, cfg.tilt, rng)
+    quat = None
+    if cfg.log_quaternion:
+        quat = _tag_quaternions(theta_log, frame_id, axis_W, cfg.tilt, rng)
+    return Trial(
+        t=t_arr,
+        force=force_meas,
+        p=p_W,
+        theta=np.where(visible, theta_log, np.nan),
+        meta=meta,
+        tag_visible=visible if not visible.all() else None,
+        quat=quat,
+        phase=np.array(phases),
+    )
+
+
+def _tag_samples(t, theta_true, cfg: TiltNoiseConfig, rng: np.random.Generator):
+    """Camera frames at cfg.rate_hz with a random phase, noise, a zero offset, latency and
+    drops, held between frames: what a 500 Hz log of a 30 Hz tag tracker looks like."""
+    period = 1.0 / cfg.rate_hz
+    t_frames = np.arange(t[0] + rng.uniform(0, period), t[-1], period)
+    zero = np.deg2rad(rng.uniform(-cfg.zero_offset_deg, cfg.zero_offset_deg))
+    frame_theta = (
+        np.interp(t_frames, t, theta_true)
+        + zero
+        + np.deg2rad(cfg.sd_deg) * rng.standard_normal(len(t_frames))
+    )
+    dropped = rng.random(len(t_frames)) < cfg.drop_prob
+    available = t_frames + cfg.latency_s
+    idx = np.searchsorted(available, t, side="right") - 1
+    have = idx >= 0
+    idx_c = np.clip(idx, 0, None)
+    theta_log = np.where(have, frame_theta[idx_c], zero)
+    visible = have & ~dropped[idx_c]
+    visible[~have] = True  # before the first frame: the rest reading
+    theta_log[~have] = zero
+    return theta_log, visible, np.where(have, idx_c, -1)
+
+
+def _tag_quaternions(theta_log, frame_id, axis_W, cfg: TiltNoiseConfig, rng):
+    """Object orientation quaternions (w, x, y, z) for the logged tilt: a random rest yaw
+    composed with the tilt about the pivot axis, sign flipped on some frames."""
+    yaw = rng.uniform(-np.pi, np.pi)
+    q_rest = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    half = theta_log / 2
+    q_tilt = np.column_stack([np.cos(half), np.outer(np.sin(half), axis_W)])
+    q = _quat_multiply(q_tilt, q_rest)
+    n_frames = int(frame_id.max()) + 2
+    flips = np.where(rng.random(n_frames) < cfg.flip_prob, -1.0, 1.0)
+    return q * flips[frame_id + 1][:, None]
+
+
+def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a.T
+    w2, x2, y2, z2 = b
+    return np.column_stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def min_lever(obj: SyntheticObject) -> float:
+    """Smallest effective lever (arm of the normal force less mu times the arm of friction)
+    over 0..theta*: near zero the finger wedges the object instead of tipping it."""
+    theta = np.linspace(0.0, obj.theta_star, 50)
+    c0 = obj.face_offset + obj.ball_radius
+    x = (obj.push_height * np.sin(theta) - c0) / np.cos(theta)
+    qx = x + obj.ball_radius * np.cos(theta)
+    qz = obj.push_height - obj.ball_radius * np.sin(theta)
+    arm_n = qz * np.cos(theta) + qx * np.sin(theta)
+    arm_t = qz * np.sin(theta) - qx * np.cos(theta)
+    return float(np.min(arm_n - obj.mu_finger * arm_t))
+
+
+def random_object(rng: np.random.Generator, min_f_max: float = 0.5) -> SyntheticObject:
+    """An object from the ranges of the estimator's acceptance test (issue 2): m 0.1-6 kg,
+    z_c 0.04-0.30 m, d 0.01-0.08 m, finger friction 0.2-0.6, pushed high enough to tip
+    before sliding, with F_max of at least min_f_max."""
+    for _ in range(10_000):
+        mass = float(np.exp(rng.uniform(np.log(0.1), np.log(6.0))))
+        z_c = float(rng.uniform(0.04, 0.30))
+        d = float(rng.uniform(0.01, 0.08))
+        mu = float(rng.uniform(0.2, 0.6))
+        face = 2 * d * float(rng.uniform(1.0, 1.3))
+        height = 2 * z_c * float(rng.uniform(1.0, 1.3))
+        push_height = height - 0.01
+        obj = SyntheticObject(mass, z_c, d, face, push_height, mu)
+        if min_lever(obj) < 0.4 * push_height or obj.f_max() < min_f_max:
+            continue
+        return obj
+    raise RuntimeError("no admissible random object found")
