@@ -1,0 +1,371 @@
+"""The PC side of an EGM joint-streaming session: a UDP server that answers every robot cycle.
+
+The robot controller is the UDP client and sends EgmRobot every 4 ms; it reuses its last
+reference whenever no answer arrives, and nothing on its side watches the link (egm.md). So
+this end is where safety lives:
+
+- it answers each fresh robot message at once, from its own thread, with the newest
+  joint target the caller set (so the reply latency does not depend on the caller's loop);
+- it drains the socket and uses only the newest message (stale ones pile up otherwise);
+- every target sent is finite, inside the IRB120 limits and within `max_step_rad` of the
+  previous one (joint_command.py); a NaN/inf target is refused;
+- on a comm timeout, a robot state that is not "EGM active", a robot session restart or a
+  refused target it latches a fault: from then on it commands the robot's own feedback
+  position with zero speed (no motion) until `clear_fault()`, and reports why.
+
+Sockets and threads, but no Drake: EgmRobotInterface wraps this in a LeafSystem.
+"""
+
+import enum
+import select
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tipdrake.hardware.egm_messages import (
+    EgmDecodeError,
+    MciState,
+    MotorState,
+    RapidState,
+    RobotFeedback,
+    WrongMessageType,
+    decode_robot_message,
+    encode_sensor_message,
+)
+from tipdrake.hardware.joint_command import (
+    InvalidJointTarget,
+    limit_joint_step,
+    validate_joint_target,
+)
+from tipdrake.hardware.sequence import Arrival, SequenceCounts, SequenceTracker
+
+_MAX_DATAGRAM = 65535
+_MAX_DRAIN = 1000  # datagrams read per poll: bounded even under a flood
+
+
+class EgmFault(enum.Enum):
+    NONE = "none"
+    COMM_TIMEOUT = "comm_timeout"  # no fresh robot message within comm_timeout_s
+    MOTORS_OFF = "motors_off"  # motorState is not MOTORS_ON
+    MCI_NOT_RUNNING = "mci_not_running"  # mciState is not MCI_RUNNING
+    RAPID_STOPPED = "rapid_stopped"  # rapidExecState is RAPID_STOPPED
+    SESSION_RESTART = "session_restart"  # robot seqno went back to 0 mid-session
+    INVALID_TARGET = "invalid_target"  # the caller asked for a NaN/inf or mis-sized target
+
+
+class EgmTimeoutError(TimeoutError):
+    """No robot message arrived in time (at start-up: the robot is not streaming to us)."""
+
+
+@dataclass
+class EgmSessionConfig:
+    """Where to listen and how cautious to be. Defaults suit the IRB120 at 250 Hz."""
+
+    address: str = "127.0.0.1"  # the PC's address on the robot network ("0.0.0.0": all)
+    port: int = 6510  # the UdpUc device's remote port on the controller
+    comm_timeout_s: float = 0.1  # fault when no fresh robot message for this long
+    first_message_timeout_s: float = 5.0  # how long start-up waits for the robot
+    max_step_rad: float = 0.004  # per reply and joint (1 rad/s at 250 Hz)
+    velocity_filter_tau_s: float = 0.01  # first-order filter on the differenced feedback
+
+
+@dataclass
+class EgmCounters:
+    datagrams: int = 0  # everything read from the socket
+    malformed: int = 0  # did not parse, or no 6 finite feedback joints
+    wrong_type: int = 0  # parsed, but header.mtype is not DATA
+    drained: int = 0  # fresh but superseded by a newer message in the same drain
+    replies: int = 0
+    refused_targets: int = 0
+
+
+@dataclass
+class EgmStatus:
+    """A consistent snapshot for monitors, logs and the CLI status line."""
+
+    fault: EgmFault
+    fault_message: str
+    connected: bool  # a robot message has arrived
+    robot_address: tuple[str, int] | None
+    last_seqno: int | None
+    seconds_since_feedback: float | None
+    counters: EgmCounters = field(default_factory=EgmCounters)
+    sequence: SequenceCounts = field(default_factory=SequenceCounts)
+
+
+def _state_fault(feedback: RobotFeedback) -> tuple[EgmFault, str]:
+    if feedback.motor_state != MotorState.ON:
+        return EgmFault.MOTORS_OFF, f"robot motors {feedback.motor_state.name}"
+    if feedback.mci_state != MciState.RUNNING:
+        return EgmFault.MCI_NOT_RUNNING, f"robot MCI state {feedback.mci_state.name}"
+    if feedback.rapid_state == RapidState.STOPPED:
+        return EgmFault.RAPID_STOPPED, "robot RAPID execution stopped"
+    return EgmFault.NONE, ""
+
+
+class EgmSession:
+    """UDP server for one robot. Use `start()` for the background reply thread, or call
+    `poll()` yourself (tests, benchmarks); never both."""
+
+    def __init__(self, config: EgmSessionConfig | None = None):
+        self.config = config or EgmSessionConfig()
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.bind((self.config.address, self.config.port))
+        except OSError as e:
+            self._sock.close()
+            raise OSError(
+                f"EGM: cannot listen on {self.config.address}:{self.config.port}: {e}"
+            ) from e
+        self._sock.setblocking(False)
+        self._lock = threading.Lock()
+        self._new_feedback = threading.Condition(self._lock)
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._t0 = time.monotonic()
+        self._sequence = SequenceTracker(treat_zero_as_restart=True)
+        self._counters = EgmCounters()
+        self._feedback: RobotFeedback | None = None
+        self._feedback_rx_time: float | None = None
+        self._robot_address: tuple[str, int] | None = None
+        self._velocity = np.zeros(6)
+        self._target: np.ndarray | None = None
+        self._last_sent: np.ndarray | None = None
+        self._reply_seqno = 0
+        self._fault = EgmFault.NONE
+        self._fault_message = ""
+
+    # -- lifecycle -------------------------------------------------------------------------
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """The bound (address, port); useful with port 0."""
+        return self._sock.getsockname()
+
+    def start(self) -> None:
+        """Answer the robot from a daemon thread until close()."""
+        if self._thread is not None:
+            raise RuntimeError("EgmSession already started")
+        self._thread = threading.Thread(target=self._run, name="egm-session", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop the thread and release the port. The robot then sees no answers and, after
+        its CommTimeout, stops with error 41822: RAPID's EGMStop ends the run."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+            self._thread = None
+        self._sock.close()
+
+    def __enter__(self) -> "EgmSession":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.poll(0.005)
+
+    # -- caller side -----------------------------------------------------------------------
+
+    def set_target(self, q: np.ndarray) -> bool:
+        """Set the joint target (rad) that the next replies move towards. A NaN/inf or
+        mis-sized target is refused (returns False) and latches INVALID_TARGET: the robot
+        holds, because a controller that produced it cannot be trusted for the next one."""
+        try:
+            q = validate_joint_target(q)
+        except InvalidJointTarget as e:
+            with self._lock:
+                self._counters.refused_targets += 1
+                self._latch(EgmFault.INVALID_TARGET, str(e))
+            return False
+        with self._lock:
+            self._target = q.copy()
+        return True
+
+    def feedback(self) -> RobotFeedback | None:
+        with self._lock:
+            return self._feedback
+
+    def velocity(self) -> np.ndarray:
+        """Joint velocity (rad/s) from differenced feedback positions, filtered."""
+        with self._lock:
+            return self._velocity.copy()
+
+    def last_command(self) -> np.ndarray | None:
+        """The planned joints (rad) of the latest reply."""
+        with self._lock:
+            return None if self._last_sent is None else self._last_sent.copy()
+
+    @property
+    def fault(self) -> EgmFault:
+        with self._lock:
+            return self._fault
+
+    def status(self) -> EgmStatus:
+        with self._lock:
+            age = None
+            if self._feedback_rx_time is not None:
+                age = time.monotonic() - self._feedback_rx_time
+            return EgmStatus(
+                fault=self._fault,
+                fault_message=self._fault_message,
+                connected=self._feedback is not None,
+                robot_address=self._robot_address,
+                last_seqno=self._sequence.newest,
+                seconds_since_feedback=age,
+                counters=EgmCounters(**vars(self._counters)),
+                sequence=SequenceCounts(**vars(self._sequence.counts)),
+            )
+
+    def wait_for_first_message(self, timeout_s: float | None = None) -> RobotFeedback:
+        """Block until the robot has sent a usable message; EgmTimeoutError otherwise."""
+        timeout_s = self.config.first_message_timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            with self._lock:
+                if self._feedback is not None:
+                    return self._feedback
+                if self._thread is not None and remaining > 0:
+                    self._new_feedback.wait(remaining)
+                    continue
+            if remaining <= 0:
+                raise EgmTimeoutError(
+                    f"EGM: no message from the robot on {self.config.address}:"
+                    f"{self.config.port} within {timeout_s:g} s (is RAPID running EGMRunJoint,"
+                    " and does its UdpUc device point at this address and port?)"
+                )
+            if self._thread is None:
+                self.poll(min(remaining, 0.05))
+
+    def clear_fault(self) -> bool:
+        """Resume commanding after a fault, from the robot's current position, if the
+        robot is streaming and active again. Returns whether the fault was cleared."""
+        with self._lock:
+            fresh = (
+                self._feedback_rx_time is not None
+                and time.monotonic() - self._feedback_rx_time < self.config.comm_timeout_s
+            )
+            if not fresh or self._feedback is None or not self._feedback.egm_active:
+                return False
+            self._fault, self._fault_message = EgmFault.NONE, ""
+            self._last_sent = None  # the next step starts from the feedback
+            self._target = None
+            return True
+
+    # -- the reply loop --------------------------------------------------------------------
+
+    def poll(self, timeout_s: float) -> bool:
+        """Wait up to `timeout_s` for robot data, drain the socket, answer the newest fresh
+        message. Returns whether one was answered. Also raises the comm-timeout fault."""
+        readable, _, _ = select.select([self._sock], [], [], max(timeout_s, 0.0))
+        newest: tuple[RobotFeedback, tuple[str, int], float] | None = None
+        if readable:
+            newest = self._drain()
+        answered = False
+        if newest is not None:
+            feedback, address, rx_time = newest
+            reply = self._accept(feedback, address, rx_time)
+            try:
+                self._sock.sendto(reply, address)
+            except OSError:
+                pass  # the robot end vanished: the comm timeout will report it
+            else:
+                with self._lock:
+                    self._counters.replies += 1
+            answered = True
+        self._check_comm_timeout()
+        return answered
+
+    def _drain(self) -> tuple[RobotFeedback, tuple[str, int], float] | None:
+        """Read every pending datagram; return the newest fresh robot message."""
+        newest = None
+        for _ in range(_MAX_DRAIN):
+            try:
+                data, address = self._sock.recvfrom(_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break  # e.g. ICMP port unreachable reported on Windows/Linux; nothing to read
+            rx_time = time.monotonic()
+            with self._lock:
+                self._counters.datagrams += 1
+                try:
+                    feedback = decode_robot_message(data)
+                except EgmDecodeError:
+                    self._counters.malformed += 1
+                    continue
+                except WrongMessageType:
+                    self._counters.wrong_type += 1
+                    continue
+                arrival = self._sequence.classify(feedback.seqno)
+                if not SequenceTracker.is_fresh(arrival):
+                    continue
+                if arrival == Arrival.RESTART:
+                    self._latch(EgmFault.SESSION_RESTART, "robot seqno restarted at 0")
+                if newest is not None:
+                    self._counters.drained += 1
+                newest = (feedback, address, rx_time)
+        return newest
+
+    def _accept(self, feedback: RobotFeedback, address: tuple[str, int], rx_time: float) -> bytes:
+        """Update state from the newest robot message and build the reply."""
+        with self._lock:
+            self._update_velocity(feedback)
+            first = self._feedback is None
+            self._feedback, self._feedback_rx_time = feedback, rx_time
+            self._robot_address = address
+            fault, message = _state_fault(feedback)
+            if fault != EgmFault.NONE:
+                self._latch(fault, message)
+            if self._fault != EgmFault.NONE:
+                q_cmd = feedback.q  # hold: command where the robot is, zero speed
+                self._last_sent = None
+            else:
+                base = feedback.q if self._last_sent is None else self._last_sent
+                target = base if self._target is None else self._target
+                q_cmd = limit_joint_step(target, base, self.config.max_step_rad)
+                self._last_sent = q_cmd
+            self._reply_seqno += 1
+            tm_ms = int((rx_time - self._t0) * 1000.0)
+            if first:
+                self._new_feedback.notify_all()
+            return encode_sensor_message(self._reply_seqno, tm_ms, q_cmd)
+
+    def _update_velocity(self, feedback: RobotFeedback) -> None:
+        previous = self._feedback
+        if previous is None:
+            return
+        if feedback.robot_time_s is not None and previous.robot_time_s is not None:
+            dt = feedback.robot_time_s - previous.robot_time_s
+        else:
+            dt = ((feedback.tm_ms - previous.tm_ms) % (1 << 32)) * 1e-3
+        if not 0.0 < dt < 1.0:
+            return  # clock jump or restart: keep the old estimate
+        raw = (feedback.q - previous.q) / dt
+        alpha = dt / (self.config.velocity_filter_tau_s + dt)
+        self._velocity = self._velocity + alpha * (raw - self._velocity)
+
+    def _check_comm_timeout(self) -> None:
+        with self._lock:
+            if self._feedback_rx_time is None or self._fault != EgmFault.NONE:
+                return
+            age = time.monotonic() - self._feedback_rx_time
+            if age > self.config.comm_timeout_s:
+                self._velocity = np.zeros(6)
+                self._latch(
+                    EgmFault.COMM_TIMEOUT,
+                    f"no robot message for {age * 1000:.0f} ms "
+                    f"(limit {self.config.comm_timeout_s * 1000:.0f} ms)",
+                )
+
+    def _latch(self, fault: EgmFault, message: str) -> None:
+        """Keep the first fault (the cause); later ones are consequences. Lock held."""
+        if self._fault == EgmFault.NONE:
+            self._fault, self._fault_message = fault, message
