@@ -21,8 +21,8 @@ from tipdrake.estimation.conditioning import (
     smooth,
 )
 from tipdrake.estimation.fit import FitData, FitResult, fit_models
-from tipdrake.estimation.segmentation import Segmentation, segment
-from tipdrake.estimation.tilt import refine_tilt, tag_frames
+from tipdrake.estimation.segmentation import Segmentation, segment, white_noise_sd
+from tipdrake.estimation.tilt import ContactPrior, refine_tilt, tag_frames
 from tipdrake.mechanics import face_tangent, pivot_torque, theta_star
 from tipdrake.trial import Trial
 
@@ -169,7 +169,8 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     fresh_grid = block_all(trial.fresh, block)
     theta_fill = np.interp(trial.t, t_fr, th_fr) if len(frames) else np.zeros(len(trial))
     fallback = smooth(block_mean(theta_fill, block), rate, fl)
-    tilt = refine_tilt(t_fr, th_fr, rest, tip_fr, t, p_O[:, 0], p_O[:, 2], normal, fallback)
+    prior = _standoff_at_touch(trial, geometry, seg, t)
+    tilt = refine_tilt(t_fr, th_fr, rest, tip_fr, t, p_O[:, 0], p_O[:, 2], normal, fallback, prior)
     if tilt.note:
         out.notes.append(tilt.note)
     theta = tilt.theta
@@ -236,6 +237,57 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     c = out.combined
     if c.z_c <= 1.01e-5 or c.mass <= 1.01e-5:
         raise Refused("fit ran into its bounds (non-physical mass or CoM height)")
+
+
+def _standoff_at_touch(
+    trial: Trial, geometry, seg: Segmentation, t_grid: np.ndarray
+) -> ContactPrior | None:
+    """Where the ball centre was when it first touched the face, and how stiff the contact
+    is, as priors for the kinematic tilt.
+
+    On the contact's loading ramp (theta = 0) the force grows with the finger's advance; a
+    line through its lower part (5-50 % of the peak), at the full sample rate, meets zero
+    force where the ball met the upright face. The standard error adds the line's own
+    uncertainty and a fifth of the ramp's length for its curvature (a Hertzian contact
+    stiffens as it loads); the line's slope is the contact stiffness (30 % uncertainty, as
+    the tipping contact is not quite the loading one). None when the ramp is too short.
+    """
+    t0 = t_grid[seg.contact[0]] - 0.1
+    t1 = t_grid[seg.push[0]]
+    sel = (trial.t >= t0) & (trial.t <= t1)
+    if sel.sum() < 8:
+        return None
+    base = np.array([np.interp(trial.t[sel], t_grid, seg.baseline[:, i]) for i in range(3)]).T
+    # The push-direction component: unbiased at low force, unlike a magnitude of noise.
+    n = (trial.force[sel] - base) @ geometry.push_direction
+    x = geometry.to_pivot_frame(trial.p[sel])[:, 0]
+    peak = float(np.max(n))
+    floor = max(0.05 * peak, 4.0 * white_noise_sd(n))
+    above = np.flatnonzero(n > 0.5 * peak)
+    if len(above) == 0:
+        return None
+    below = np.flatnonzero(n[: above[0]] < floor)
+    if len(below) == 0:
+        return None
+    ramp = np.zeros(len(n), bool)
+    ramp[below[-1] : above[0] + 1] = True
+    if ramp.sum() < 5 or np.ptp(x[ramp]) <= 0:
+        return None
+    A = np.column_stack([np.ones(ramp.sum()), x[ramp]])
+    coef, res, *_ = np.linalg.lstsq(A, n[ramp], rcond=None)
+    if coef[1] <= 0:
+        return None
+    x0 = -coef[0] / coef[1]
+    resid = n[ramp] - A @ coef
+    s2 = float(resid @ resid) / max(1, ramp.sum() - 2)
+    cov = s2 * np.linalg.inv(A.T @ A)
+    grad = np.array([-1.0 / coef[1], coef[0] / coef[1] ** 2])  # d x0 / d (a, b)
+    se_line = float(np.sqrt(grad @ cov @ grad))
+    length = float(np.ptp(x[ramp])) / 0.45  # the whole ramp's length, from its lower half
+    compliance = 1.0 / float(coef[1])
+    return ContactPrior(
+        -float(x0), float(np.hypot(se_line, 0.2 * length)), compliance, 0.3 * compliance
+    )
 
 
 def _model_slope(theta: np.ndarray, tau: np.ndarray, seg: Segmentation) -> np.ndarray:

@@ -35,6 +35,16 @@ class TiltEstimate:
     note: str = ""
 
 
+@dataclass
+class ContactPrior:
+    """What the contact's loading ramp says about the kinematic tilt's constants."""
+
+    standoff: float  # m, c
+    standoff_se: float
+    compliance: float  # m/N, k
+    compliance_se: float
+
+
 def tag_frames(theta: np.ndarray, fresh: np.ndarray) -> np.ndarray:
     """Indexes of samples where a new camera frame arrived (held values repeat between)."""
     change = np.ones(len(theta), bool)
@@ -52,6 +62,7 @@ def refine_tilt(
     z_grid: np.ndarray,
     n_grid: np.ndarray,
     fallback_grid: np.ndarray,
+    prior: ContactPrior | None = None,
 ) -> TiltEstimate:
     """Zero the tag tilt at rest, fit the contact kinematics to it, pick the better tilt.
 
@@ -59,41 +70,62 @@ def refine_tilt(
     part of the trial) are compared with the ball centre's (x, z) in {O} and the contact
     force n on the estimator's grid; the result is on that grid. `fallback_grid` is the tag
     tilt on the grid, used when the kinematics do not explain the tag.
+
+    The fit has three unknowns: the standoff c, the compliance k and what is left of the
+    tag's zero offset after rest zeroing (d0, with that zeroing's standard error as a prior).
+    `prior`, from the contact's loading ramp (where the ball first touched the face and how
+    stiff the contact is), anchors c and k mechanically: the tag then only has to confirm
+    the tilt's shape, not supply its zero.
     """
     offset = float(np.median(theta_frames[rest])) if rest.any() else 0.0
     noise = white_noise_sd(theta_frames) if len(theta_frames) > 10 else float("nan")
+    white = noise if np.isfinite(noise) and noise > 0 else np.deg2rad(0.2)
+    zero_se = white / np.sqrt(max(1, int(rest.sum()))) if rest.any() else np.deg2rad(5.0)
     fallback = fallback_grid - offset
     if tipping.sum() < 10:
         return TiltEstimate(
-            fallback, "tag", offset, noise, note="too few tag frames to fit the contact kinematics"
+            fallback,
+            "tag",
+            offset,
+            noise,
+            zero_se=zero_se,
+            note="too few tag frames to fit the contact kinematics",
         )
     tf = t_frames[tipping]
     x, z, n = (np.interp(tf, t_grid, v) for v in (x_grid, z_grid, n_grid))
     y = theta_frames[tipping] - offset
     rho = np.hypot(x, z)
     base = np.arctan2(x, z)
-    # Gauss-Newton on two parameters, vectorised: a handful of iterations converge and cost
-    # microseconds, where scipy.optimize's per-call overhead would dominate the budget.
-    c, k = float(np.median(rho * np.sin(y - base))), 0.0
-    for _ in range(8):
+    # Priors as extra least-squares rows, in units of the tag's noise.
+    if prior is None:
+        prior = ContactPrior(float(np.median(rho * np.sin(y - base))), np.inf, 0.0, np.inf)
+    prior_mu = np.array([prior.standoff, prior.compliance, 0.0])
+    prior_se = np.array([prior.standoff_se, prior.compliance_se, zero_se])
+    prior_w = np.where(np.isfinite(prior_se), white / prior_se, 0.0)
+    # Gauss-Newton on three parameters, vectorised: a handful of iterations converge and
+    # cost microseconds, where scipy.optimize's per-call overhead would dominate the budget.
+    params = prior_mu.copy()  # c, k, d0
+    for _ in range(10):
+        c, k, d0 = params
         u = np.clip(c - k * n, -0.999 * rho, 0.999 * rho)
         g = 1.0 / np.sqrt(rho**2 - u**2)
-        J = np.column_stack([g, -g * n])
-        r = y - (base + np.arcsin(u / rho))
-        step = np.linalg.solve(J.T @ J + 1e-12 * np.eye(2), J.T @ r)
-        c, k = c + step[0], k + step[1]
-        if abs(step[0]) < 1e-9:
+        J = np.column_stack([g, -g * n, np.ones_like(g)])
+        r = y - (base + np.arcsin(u / rho) + d0)
+        JtJ = J.T @ J + np.diag(prior_w**2)
+        step = np.linalg.solve(JtJ + 1e-12 * np.eye(3), J.T @ r + prior_w**2 * (prior_mu - params))
+        params = params + step
+        if abs(step[0]) < 1e-10:
             break
+    c, k, d0 = params
     u = np.clip(c - k * n, -0.999 * rho, 0.999 * rho)
-    resid = y - (base + np.arcsin(u / rho))
-    s2 = float(resid @ resid) / max(1, len(resid) - 2)
-    JtJ = J.T @ J
-    c_se = float(np.sqrt(s2 * np.linalg.inv(JtJ)[0, 0])) if np.linalg.cond(JtJ) < 1e12 else np.inf
+    resid = y - (base + np.arcsin(u / rho) + d0)
+    s2 = max(float(resid @ resid) / max(1, len(resid) - 3), white**2)
+    cov = np.linalg.inv(J.T @ J + np.diag(prior_w**2)) * s2
+    c_se = float(np.sqrt(cov[0, 0]))
     # Low-frequency residual: what averaging over ~0.5 s of frames leaves.
     rate = len(tf) / max(1e-9, float(tf[-1] - tf[0]))
     m = int(np.clip(round(0.5 * rate), 1, len(resid)))
     low_rms = float(np.sqrt(np.mean(uniform_filter1d(resid, m, mode="nearest") ** 2)))
-    white = noise if np.isfinite(noise) else 0.0
     tolerance = max(np.deg2rad(0.15), 0.03 * float(np.ptp(y)), 3.0 * white / np.sqrt(m))
     if low_rms > tolerance:
         return TiltEstimate(
@@ -105,6 +137,7 @@ def refine_tilt(
             k,
             c_se,
             low_rms,
+            zero_se,
             note=f"tag and contact kinematics disagree by {np.rad2deg(low_rms):.2f} deg "
             "(curved face, slip or yaw): using the smoothed tag tilt",
         )
@@ -112,6 +145,4 @@ def refine_tilt(
     u_g = np.clip(c - k * n_grid, -0.999 * rho_g, 0.999 * rho_g)
     theta_kin = np.arctan2(x_grid, z_grid) + np.arcsin(u_g / rho_g)
     theta_kin = np.where(n_grid > 0, np.maximum(theta_kin, 0.0), 0.0)
-    # The tag's zero is known only to noise / sqrt(rest frames); the standoff fit inherits it.
-    zero_se = white / np.sqrt(max(1, int(rest.sum())))
-    return TiltEstimate(theta_kin, "kinematic", offset, noise, c, k, c_se, low_rms, zero_se=zero_se)
+    return TiltEstimate(theta_kin, "kinematic", offset + d0, noise, c, k, c_se, low_rms, zero_se)
