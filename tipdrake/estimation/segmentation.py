@@ -50,21 +50,20 @@ def contact_mask(
     """Samples where the force (over a 0.1 s mean) departs from the baseline by more than
     k_sigma times its smoothed noise.
 
-    Without a baseline, the first pass takes the median of the log's first and last 0.2 s
-    (a trial starts before contact and ends after it) and adds their difference (drift) to
-    the threshold.
+    Without a baseline, the first pass draws a line through the medians of the log's first
+    and last 0.2 s (a trial starts before contact and ends after it): bias and linear drift.
     """
     w = _smoothing_window(t, 0.1)
     smooth = uniform_filter1d(force, w, axis=0, mode="nearest")
     sd = (force_noise_sd(force) if noise_sd is None else noise_sd) / np.sqrt(w)
-    drift = 0.0
     if baseline is None:
-        k = min(len(t) // 10, _smoothing_window(t, 0.2))
+        k = max(1, min(len(t) // 10, _smoothing_window(t, 0.2)))
         head, tail = np.median(smooth[:k], axis=0), np.median(smooth[-k:], axis=0)
-        baseline = 0.5 * (head + tail)
-        drift = 0.5 * float(np.linalg.norm(head - tail))
+        t_head, t_tail = np.median(t[:k]), np.median(t[-k:])
+        frac = np.clip((t - t_head) / max(t_tail - t_head, 1e-9), 0.0, 1.0)
+        baseline = head + np.outer(frac, tail - head)
     excess = np.linalg.norm(smooth - baseline, axis=1)
-    threshold = k_sigma * float(np.linalg.norm(sd)) + drift + 1e-3
+    threshold = k_sigma * float(np.linalg.norm(sd)) + 1e-3
     return excess > threshold
 
 
@@ -99,7 +98,9 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
     grid). Raises ValueError with a reason if it cannot."""
     n = len(t)
     w = _smoothing_window(t, 0.05)
-    bridge = _smoothing_window(t, 0.05)
+    # Near the reversal of a light object at a small eta the force can dip under the noise
+    # floor for a moment (finger friction flips): contact is one run, bridged over 1 s gaps.
+    bridge = _smoothing_window(t, 1.0)
     noise = force_noise_sd(force)
     first = contact_mask(t, force, noise_sd=noise)
     run = _longest_run(first, bridge)

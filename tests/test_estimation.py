@@ -1,0 +1,174 @@
+"""The offline estimator on synthetic trials with the DESIGN.md noise model."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from tipdrake.estimation.estimate import estimate
+from tipdrake.synthetic import SyntheticConfig, SyntheticObject, make_trial, random_object
+
+BOX = SyntheticObject(name="box")  # the paper's box (objects.md truth)
+
+
+def _random_trials(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        obj = random_object(rng)
+        cfg = SyntheticConfig(eta=float(rng.uniform(0.1, 0.5)))
+        cfg.wrench.force_sd = float(rng.uniform(0.02, 0.045))
+        cfg.tilt.sd_deg = float(rng.uniform(0.1, 0.4))
+        yield obj, make_trial(obj, cfg, seed=1000 + i)
+
+
+@pytest.fixture(scope="module")
+def random_results():
+    return [(obj, estimate(trial)) for obj, trial in _random_trials(40, seed=2026)]
+
+
+def test_accuracy_and_coverage_over_random_objects(random_results):
+    refused = [e.reason for _, e in random_results if not e.ok]
+    assert not refused, refused
+    err_m = np.array([abs(e.rel_error()["mass"]) for _, e in random_results])
+    err_z = np.array([abs(e.rel_error()["z_c"]) for _, e in random_results])
+    assert np.median(err_m) <= 0.01 and np.median(err_z) <= 0.01
+    assert np.quantile(err_m, 0.95) <= 0.03 and np.quantile(err_z, 0.95) <= 0.03
+    cover_m = np.mean(
+        [e.combined.mass_ci95[0] <= o.mass <= e.combined.mass_ci95[1] for o, e in random_results]
+    )
+    cover_z = np.mean(
+        [e.combined.z_c_ci95[0] <= o.z_c <= e.combined.z_c_ci95[1] for o, e in random_results]
+    )
+    cover_t = np.mean(
+        [
+            e.combined.theta_star_ci95[0] <= o.theta_star <= e.combined.theta_star_ci95[1]
+            for o, e in random_results
+        ]
+    )
+    assert cover_m >= 0.9 and cover_z >= 0.9 and cover_t >= 0.9
+
+
+def test_push_and_retract_biased_oppositely_combined_beats_both():
+    for seed in range(3):
+        e = estimate(make_trial(BOX, SyntheticConfig(eta=0.1), seed=seed))
+        push = (e.push.mass - BOX.mass) / BOX.mass
+        retract = (e.retract.mass - BOX.mass) / BOX.mass
+        combined = abs(e.rel_error()["mass"])
+        assert push < 0 < retract  # friction biases the phases in opposite directions
+        assert combined < min(abs(push), abs(retract))
+        # The joint fit recovers the friction lever: the ball radius of the fingertip.
+        assert e.combined.friction_arm == pytest.approx(BOX.ball_radius, abs=0.004)
+
+
+def test_box_matches_the_paper_and_more():
+    e = estimate(make_trial(BOX, SyntheticConfig(eta=0.1), seed=11))
+    rel = e.rel_error()
+    assert e.ok and abs(rel["mass"]) < 0.01 and abs(rel["z_c"]) < 0.01
+    assert abs(rel["theta_star"]) < 0.01
+    assert e.series["tilt_source"] == "kinematic"
+    out = e.to_json()
+    assert set(out) >= {
+        "status",
+        "push",
+        "retract",
+        "combined",
+        "truth",
+        "rel_error",
+        "f_max",
+        "f_safe",
+        "eta",
+        "fit_ms",
+        "max_theta",
+    }
+    assert (
+        out["combined"]["mass_ci95"][0] < out["combined"]["mass"] < out["combined"]["mass_ci95"][1]
+    )
+
+
+def test_nothing_assumes_world_axes():
+    cfg = SyntheticConfig(eta=0.2, push_yaw=2.3, pivot_point=(0.1, 0.55, 0.02), com_lateral=0.03)
+    e = estimate(make_trial(BOX, cfg, seed=4))
+    assert e.ok
+    assert abs(e.rel_error()["mass"]) < 0.01 and abs(e.rel_error()["z_c"]) < 0.01
+
+
+def test_lighter_objects_get_wider_intervals_not_wrong_answers():
+    widths = {}
+    for mass in (0.15, 3.0):
+        obj = (
+            copy.replace(BOX, mass=mass)
+            if hasattr(copy, "replace")
+            else SyntheticObject(
+                mass=mass,
+                z_c=BOX.z_c,
+                d=BOX.d,
+                face_offset=BOX.face_offset,
+                push_height=BOX.push_height,
+                mu_finger=BOX.mu_finger,
+            )
+        )
+        e = estimate(make_trial(obj, SyntheticConfig(eta=0.3), seed=5))
+        lo, hi = e.combined.mass_ci95
+        assert lo <= mass <= hi
+        widths[mass] = (hi - lo) / mass
+    assert widths[0.15] > 2 * widths[3.0]
+
+
+def test_quaternion_logs_with_flips_and_drops_estimate_the_same():
+    cfg = SyntheticConfig(eta=0.2, log_quaternion=True)
+    cfg.tilt.flip_prob, cfg.tilt.drop_prob = 0.1, 0.05
+    e = estimate(make_trial(BOX, cfg, seed=6))
+    assert e.ok and abs(e.rel_error()["mass"]) < 0.01 and abs(e.rel_error()["z_c"]) < 0.01
+
+
+# --- refusals -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    return make_trial(BOX, SyntheticConfig(eta=0.3, speed=0.01), seed=8)
+
+
+def test_no_tipping_is_refused(nominal):
+    """A push into something that never tips: force rises and plateaus, no tilt."""
+    trial = copy.deepcopy(nominal)
+    in_contact = np.linalg.norm(trial.force, axis=1) > 0.3
+    peak = np.argmax(np.linalg.norm(trial.force, axis=1))
+    trial.force[in_contact & (np.arange(len(trial)) > peak)] = trial.force[peak]
+    trial.theta[:] = trial.theta[0]
+    e = estimate(trial)
+    assert not e.ok and "no tipping" in e.reason
+
+
+def test_tilt_too_small_is_refused(nominal):
+    trial = copy.deepcopy(nominal)
+    trial.theta = trial.theta * 0.005
+    trial.p = np.tile(trial.p[0], (len(trial), 1))  # the finger's path no longer says tilt
+    e = estimate(trial)
+    assert not e.ok and ("tilt range too small" in e.reason or "no push-retract" in e.reason)
+
+
+def test_sliding_is_refused(nominal):
+    """The object slides: the finger travels far more than the tilt explains."""
+    trial = copy.deepcopy(nominal)
+    trial.theta = trial.theta * 0.3
+    e = estimate(trial)
+    assert not e.ok and "sliding detected" in e.reason
+
+
+def test_non_monotonic_force_is_refused(nominal):
+    trial = copy.deepcopy(nominal)
+    mag = np.linalg.norm(trial.force, axis=1)
+    wobble = 0.5 * mag.max() * np.sin(2 * np.pi * trial.t / 3.0)
+    trial.force[mag > 0.1] += np.outer(wobble[mag > 0.1], [1.0, 0, 0])
+    e = estimate(trial)
+    assert not e.ok and "monotonically" in e.reason
+
+
+def test_no_retract_is_refused(nominal):
+    trial = copy.deepcopy(nominal)
+    stop = int(np.flatnonzero(trial.phase == "retract")[0]) + 10
+    for name in ("t", "force", "p", "theta", "phase"):
+        setattr(trial, name, getattr(trial, name)[:stop])
+    e = estimate(trial)
+    assert not e.ok and e.reason
