@@ -1,0 +1,155 @@
+"""The push-retract state machine (pure): where the fingertip should be along the push line.
+
+tare (at rest, out of contact) -> approach (slowly, until contact) -> push (constant height,
+orientation locked; speed from the MPC or constant) -> retract (on the estimator's trigger
+or the safety monitor's abort, back to the start) -> hold (the object rests; the log gets its
+after-contact samples). The output is s, the fingertip's travel along the push direction
+from the start point; the LeafSystem turns it into a pose for differential IK.
+"""
+
+from __future__ import annotations
+
+import copy
+import enum
+import math
+from dataclasses import dataclass
+
+from tipdrake.control.mpc_speed import ForceModel, SpeedLimits, SpeedScheduler, retract_speed
+
+
+class Phase(enum.IntEnum):
+    APPROACH = 0
+    TARE = 1
+    PUSH = 2
+    RETRACT = 3
+    HOLD = 4
+    ABORT_RETRACT = 5
+
+
+@dataclass
+class PushConfig:
+    controller: str = "mpc"  # "mpc" or "constant"
+    speed: float = 0.005  # m/s, the paper's constant speed (approach, and "constant" mode)
+    tare_s: float = 0.4
+    settle_s: float = 0.3  # still, before the tare starts
+    hold_s: float = 1.0
+    max_approach: float = 0.03  # m of travel without contact: abort
+    max_push: float = 0.15  # m of travel after contact: abort (nothing tips that far)
+    mpc_period_s: float = 0.05
+    limits: SpeedLimits | None = None
+
+
+@dataclass
+class PushState:
+    phase: Phase = Phase.TARE
+    phase_start: float = 0.0
+    s: float = 0.0  # m along the push from the start point
+    v: float = 0.0  # m/s
+    s_contact: float = math.nan
+    t_contact: float = math.nan
+    t_home: float = math.nan  # back at the start after the retract
+    next_mpc: float = 0.0
+    v_target: float = 0.0
+    reason: str = ""
+
+    def __deepcopy__(self, memo) -> PushState:
+        # Only immutable fields: a shallow copy is a deep one (and far cheaper; Drake copies
+        # abstract state on every update).
+        return copy.copy(self)
+
+
+class PushLogic:
+    """One control period at a time: `step(...)` advances s and returns the phase."""
+
+    def __init__(self, config: PushConfig, dtheta_dx: float):
+        self.config = config
+        self.limits = config.limits or SpeedLimits()
+        self.dtheta_dx = dtheta_dx  # rad per m of fingertip travel (~1 / push height)
+        self.scheduler = SpeedScheduler(self.limits) if config.controller == "mpc" else None
+
+    def _enter(self, st: PushState, phase: Phase, t: float, reason: str = "") -> None:
+        st.phase, st.phase_start = phase, t
+        if reason:
+            st.reason = reason
+
+    def tare_active(self, st: PushState, t: float) -> bool:
+        c = self.config
+        return st.phase == Phase.TARE and t - st.phase_start >= c.settle_s
+
+    def step(
+        self,
+        st: PushState,
+        t: float,
+        dt: float,
+        *,
+        contact: bool,
+        retract: bool,
+        abort: bool,
+        theta: float,
+        model: ForceModel,
+        f_safe: float,
+    ) -> PushState:
+        c = self.config
+        if st.phase == Phase.TARE:
+            if t - st.phase_start >= c.settle_s + c.tare_s:
+                self._enter(st, Phase.APPROACH, t)
+        elif st.phase == Phase.APPROACH:
+            if abort:
+                self._enter(st, Phase.ABORT_RETRACT, t, "safety abort before contact")
+            elif contact:
+                st.s_contact, st.t_contact = st.s, t
+                st.next_mpc = t
+                self._enter(st, Phase.PUSH, t)
+            elif st.s > c.max_approach:
+                self._enter(st, Phase.ABORT_RETRACT, t, "no contact within the approach")
+            else:
+                st.v = self._ramp(st.v, c.speed, dt)
+        if st.phase == Phase.PUSH:
+            if abort:
+                self._enter(st, Phase.ABORT_RETRACT, t, "safety abort")
+            elif retract:
+                self._enter(st, Phase.RETRACT, t)
+            elif st.s - st.s_contact > c.max_push:
+                self._enter(st, Phase.ABORT_RETRACT, t, "pushed the travel limit without trigger")
+            else:
+                st.v = self._push_speed(st, t, dt, theta, model, f_safe)
+        if st.phase in (Phase.RETRACT, Phase.ABORT_RETRACT):
+            if st.s <= 0.0 and st.v <= 0.0:
+                st.s, st.v, st.t_home = 0.0, 0.0, t
+                self._enter(st, Phase.HOLD, t)
+            else:
+                st.v = self._retract_speed(st, dt)
+        if st.phase == Phase.HOLD:
+            st.v = 0.0
+        st.s = st.s + st.v * dt
+        if st.phase in (Phase.RETRACT, Phase.ABORT_RETRACT, Phase.HOLD):
+            st.s = max(st.s, 0.0)
+        return st
+
+    def done(self, st: PushState, t: float) -> bool:
+        return st.phase == Phase.HOLD and t - st.phase_start >= self.config.hold_s
+
+    def _ramp(self, v: float, target: float, dt: float) -> float:
+        step = self.limits.a_max * dt
+        return min(target, v + step) if target >= v else max(target, v - step)
+
+    def _push_speed(self, st, t, dt, theta, model: ForceModel, f_safe: float) -> float:
+        c = self.config
+        if self.scheduler is None:
+            return self._ramp(st.v, c.speed, dt)
+        if t >= st.next_mpc:
+            plan = self.scheduler.solve(theta, st.v, self.dtheta_dx, model, f_safe)
+            st.v_target = plan.v_next
+            st.next_mpc = t + c.mpc_period_s
+        return self._ramp(st.v, st.v_target, dt)
+
+    def _retract_speed(self, st: PushState, dt: float) -> float:
+        c = self.config
+        if self.scheduler is None or st.phase == Phase.ABORT_RETRACT:
+            target = -c.speed if self.scheduler is None else -self.limits.v_max
+            v = self._ramp(st.v, target, dt)
+        else:
+            v = retract_speed(self.limits, st.v, self.dtheta_dx, dt)
+        # Brake so as to stop at the start point (s = 0) instead of passing it.
+        v_stop = -math.sqrt(max(0.0, 2.0 * self.limits.a_max * st.s))
+        return max(v, v_stop) if st.s > 0 else 0.0

@@ -1,0 +1,188 @@
+"""The online side of the estimator: per-sample bookkeeping, the retract trigger, and a
+recursive linear model of the torque, with the full fit delegated to the offline code.
+
+Every sample (500 Hz) costs a few microseconds of scalar work: low-pass the push force,
+track F_max after contact, debounce the eta * F_max trigger, and update the normal equations
+of tau = a cos(theta) - b sin(theta) over the tipping samples (a 2x2 solve), which gives the
+current force model for the MPC and the theta* prediction for the safety monitor. The
+samples are kept in growing buffers so the full fit (`full_fit`) runs
+tipdrake.estimation.estimate on exactly the log `tipdrake estimate` would read.
+Pure Python + numpy: the Drake system is a thin wrapper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tipdrake.estimation.estimate import Estimate, estimate
+from tipdrake.mechanics import PivotGeometry
+from tipdrake.trial import Trial, TrialMeta
+
+
+@dataclass
+class OnlineConfig:
+    eta: float = 0.1
+    contact_force: float = 0.08  # N, filtered push force that means contact
+    force_tau_s: float = 0.02  # low-pass time constant of the trigger's force
+    min_contact_s: float = 0.5  # no trigger before this long in contact
+    debounce_s: float = 0.03  # the force must stay below eta F_max this long
+    min_drop: float = 0.1  # tipping has begun once the force fell this far below F_max
+    model_min_samples: int = 50  # tipping samples before the force model is "valid"
+
+
+class _Buffer:
+    """An append-only float array that doubles when full (amortised O(1) appends)."""
+
+    def __init__(self, width: int, capacity: int = 4096):
+        self._data = np.empty((capacity, width))
+        self.n = 0
+
+    def append(self, row) -> None:
+        if self.n == len(self._data):
+            self._data = np.concatenate([self._data, np.empty_like(self._data)])
+        self._data[self.n] = row
+        self.n += 1
+
+    @property
+    def view(self) -> np.ndarray:
+        return self._data[: self.n]
+
+
+class OnlineEstimator:
+    """State of one trial as it happens. Call add_sample for every F/T sample."""
+
+    # Buffer columns: t, fx, fy, fz, px, py, pz, theta, tag_visible
+    def __init__(self, geometry: PivotGeometry, config: OnlineConfig, meta: TrialMeta):
+        self.geometry = geometry
+        self.config = config
+        self.meta = meta
+        self._buf = _Buffer(9)
+        self._push_dir = geometry.push_direction
+        self._axis = geometry.axis
+        self._pivot = geometry.pivot_point
+        self.force = 0.0  # filtered push-direction force, N
+        self.torque = 0.0  # filtered torque about the pivot axis, N m
+        self.f_max = math.nan
+        self.contact = False
+        self.contact_since = math.nan
+        self.tipping = False
+        self.retract = False
+        self.retract_time = math.nan
+        self._below_since = math.nan
+        self._last_t = math.nan
+        # Normal equations of tau = a cos(th) - b sin(th): sums of cc, cs, ss, c tau, s tau.
+        self._ne = [0.0] * 5
+        self._n_model = 0
+        self.theta = 0.0
+        self.last_fit: Estimate | None = None
+
+    def __deepcopy__(self, memo) -> OnlineEstimator:
+        """Shared, not copied. Drake copies a system's abstract state on every unrestricted
+        update (500 Hz here); copying a growing log each time would make a trial quadratic
+        in its length. The estimator is only ever advanced in place, in time order, so a
+        cloned Context shares its log with the original: clone before simulating, not
+        after, if two independent runs are wanted."""
+        return self
+
+    # -- per sample ----------------------------------------------------------------------
+    def add_sample(self, t: float, F_W, p_W, theta: float, tag_visible: bool) -> None:
+        fx, fy, fz = float(F_W[0]), float(F_W[1]), float(F_W[2])
+        px, py, pz = float(p_W[0]), float(p_W[1]), float(p_W[2])
+        self._buf.append((t, fx, fy, fz, px, py, pz, theta, 1.0 if tag_visible else 0.0))
+        dt = t - self._last_t if self._last_t == self._last_t else 0.0  # NaN-safe first
+        self._last_t = t
+        c = self.config
+        alpha = 1.0 - math.exp(-dt / c.force_tau_s) if dt > 0 else 1.0
+        u = self._push_dir
+        f_push = fx * u[0] + fy * u[1] + fz * u[2]
+        # torque about the axis: axis . ((p - pivot) x F)
+        rx, ry, rz = px - self._pivot[0], py - self._pivot[1], pz - self._pivot[2]
+        e = self._axis
+        tau = e[0] * (ry * fz - rz * fy) + e[1] * (rz * fx - rx * fz) + e[2] * (rx * fy - ry * fx)
+        self.force += alpha * (f_push - self.force)
+        self.torque += alpha * (tau - self.torque)
+        if tag_visible and theta == theta:
+            self.theta = theta
+
+        if not self.contact and self.force > c.contact_force and not self.retract:
+            self.contact, self.contact_since = True, t
+            self.f_max = self.force
+        if not self.contact:
+            return
+        self.f_max = max(self.f_max, self.force) if not self.tipping else self.f_max
+        if not self.tipping and self.force < (1.0 - c.min_drop) * self.f_max:
+            self.tipping = True
+        if self.tipping and not self.retract and tag_visible and theta == theta:
+            cs, sn = math.cos(theta), math.sin(theta)
+            ne = self._ne
+            ne[0] += cs * cs
+            ne[1] += cs * sn
+            ne[2] += sn * sn
+            ne[3] += cs * self.torque
+            ne[4] += sn * self.torque
+            self._n_model += 1
+        if self.retract:
+            return
+        in_contact_long = t - self.contact_since >= c.min_contact_s
+        if self.tipping and in_contact_long and self.force <= c.eta * self.f_max:
+            if self._below_since != self._below_since:
+                self._below_since = t
+            if t - self._below_since >= c.debounce_s:
+                self.retract, self.retract_time = True, t
+        else:
+            self._below_since = math.nan
+
+    def trigger(self, t: float) -> None:
+        """Retract now, for a reason outside the estimator (safety, operator)."""
+        if not self.retract:
+            self.retract, self.retract_time = True, t
+
+    # -- derived quantities ---------------------------------------------------------------
+    @property
+    def f_safe(self) -> float:
+        return self.config.eta * self.f_max
+
+    def model(self) -> tuple[float, float, bool]:
+        """(a, b, valid) of tau = a cos(theta) - b sin(theta) from the tipping samples."""
+        s_cc, s_cs, s_ss, s_ct, s_st = self._ne
+        det = s_cc * s_ss - s_cs * s_cs
+        if self._n_model < self.config.model_min_samples or det <= 1e-12 * (s_cc * s_ss + 1e-30):
+            return math.nan, math.nan, False
+        # [cc -cs; cs -ss] [a b]^T = [ct st]^T  (rows: sum c*(a c - b s), sum s*(a c - b s))
+        a = (s_ct * s_ss - s_cs * s_st) / det
+        b = (s_ct * s_cs - s_cc * s_st) / det
+        return a, b, a > 0 and b > 0
+
+    def theta_star(self) -> float:
+        a, b, valid = self.model()
+        return math.atan2(a, b) if valid else math.nan
+
+    def lever(self) -> float:
+        """Current torque per unit push force (m): turns the torque model into a force one."""
+        return self.torque / self.force if self.force > 1e-6 else math.nan
+
+    # -- the log and the full fit ------------------------------------------------------------
+    def trial(self) -> Trial:
+        d = self._buf.view
+        visible = d[:, 8] > 0.5
+        theta = np.where(visible, d[:, 7], np.nan)
+        return Trial(
+            t=d[:, 0].copy(),
+            force=d[:, 1:4].copy(),
+            p=d[:, 4:7].copy(),
+            theta=theta,
+            meta=self.meta,
+            tag_visible=None if visible.all() else visible,
+        )
+
+    def full_fit(self) -> Estimate:
+        """The offline estimator on everything recorded so far."""
+        self.last_fit = estimate(self.trial())
+        return self.last_fit
+
+    @property
+    def n_samples(self) -> int:
+        return self._buf.n

@@ -1,0 +1,372 @@
+"""One closed-loop tipping experiment in simulation: build the diagram, run it, collect.
+
+The diagram (BuildTrialDiagram):
+
+    station (MakeStation) --q_meas--> FingertipKinematics --p, R_WS--+
+        |  ft_sensor.wrench ----------------------------------------+--> OnlineTipEstimator
+        |  object.pose --> TruthTilt (or camera0.rgb_image --> TagTilt) --theta--^    |
+        |                                                                     retract|
+        +<-- irb120.position <-- DiffIK integrator <-- X_WE_desired -- PushRetractController
+                                          SafetyMonitor --abort--------------^
+
+No controller or estimator reads a cheat port; the tilt comes from the camera (TagTilt) or,
+with tilt="truth", from the object's pose degraded by the tag noise model (TruthTilt).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import (
+    DifferentialInverseKinematicsIntegrator,
+    DifferentialInverseKinematicsParameters,
+)
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.common.value import AbstractValue
+from pydrake.systems.primitives import (
+    ConstantValueSource,
+    FirstOrderLowPassFilter,
+    LogVectorOutput,
+)
+
+from tipdrake.control.mpc_speed import SpeedLimits
+from tipdrake.control.push_logic import Phase, PushConfig
+from tipdrake.control.safety_rules import SafetyConfig
+from tipdrake.estimation.estimate import Estimate, estimate
+from tipdrake.estimation.online import OnlineConfig
+from tipdrake.mechanics import PivotGeometry
+from tipdrake.noise import TiltNoiseConfig
+from tipdrake.station import (
+    SENSOR_FRAME,
+    GetTippingSetup,
+    MakeArmPlant,
+    MakeStation,
+    ResolveScenario,
+    Scenario,
+)
+from tipdrake.systems.kinematics import FingertipKinematics
+from tipdrake.systems.online_estimator import OnlineTipEstimator
+from tipdrake.systems.push_controller import PushRetractController
+from tipdrake.systems.safety import SafetyMonitor
+from tipdrake.systems.truth_tilt import TruthTilt
+from tipdrake.trial import Trial, TrialMeta
+
+
+@dataclass
+class TrialConfig:
+    scenario: Scenario = field(default_factory=Scenario)
+    eta: float = 0.1
+    controller: str = "mpc"  # or "constant" (the paper's 5 mm/s both ways)
+    tilt: str = "truth"  # or "vision" (render the tag and detect it)
+    seed: int = 0
+    tilt_noise: TiltNoiseConfig = field(default_factory=TiltNoiseConfig)
+    limits: SpeedLimits = field(default_factory=SpeedLimits)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    online: OnlineConfig | None = None  # eta is taken from `eta`
+    max_sim_s: float = 150.0
+    diffik_period_s: float = 0.004
+    command_filter_s: float = 0.01
+
+
+@dataclass
+class TrialDiagram:
+    diagram: Diagram
+    station: Diagram
+    estimator: OnlineTipEstimator
+    controller: PushRetractController
+    safety: SafetyMonitor
+    tilt: object
+    truth_log: object  # VectorLogSink of [theta_true]
+    meta: TrialMeta
+    geometry: PivotGeometry
+    scenario: Scenario
+
+
+@dataclass
+class TrialResult:
+    status: str  # "ok" or "refused"
+    reason: str
+    online: Estimate | None  # the estimator's own final full fit
+    offline: Estimate  # the recorded log refitted by `tipdrake estimate`'s code
+    trial: Trial
+    cycle_s: float
+    max_theta_true: float
+    theta_star_true: float
+    toppled: bool
+    sim_s: float
+    wall_s: float
+    fault: str
+    phase: str
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("nan")
+
+    def to_json(self) -> dict:
+        """DESIGN.md's output contract (from the offline refit) plus simulate's fields."""
+        out = self.offline.to_json()
+        if self.status != "ok":
+            out["status"], out["reason"] = "refused", self.reason
+        out.update(
+            {
+                "cycle_s": self.cycle_s,
+                "max_theta": self.max_theta_true,
+                "toppled": self.toppled,
+                "sim_real_time_factor": self.real_time_factor,
+            }
+        )
+        if self.online is not None and self.online.ok:
+            c = self.online.combined
+            out["online"] = {"mass": c.mass, "z_c": c.z_c, "theta_star": c.theta_star}
+        if self.fault:
+            out["safety_fault"] = self.fault
+        return out
+
+
+def _meta(setup, eta: float) -> TrialMeta:
+    return TrialMeta(
+        pivot_point=np.asarray(setup.pivot_point_W, dtype=float),
+        pivot_axis=np.asarray(setup.pivot_axis_W, dtype=float),
+        com_xy=np.asarray(setup.com_xy_W, dtype=float),
+        eta=eta,
+        object=setup.name,
+        truth={"mass": float(setup.mass), "z_c": float(setup.z_c)},
+    )
+
+
+def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
+    """The closed-loop diagram of one simulated push-retract trial."""
+    scenario = dataclasses.replace(config.scenario)
+    if config.tilt == "vision":
+        scenario.camera.enabled = True
+    scenario.ft_sensor.seed = config.seed
+    scenario = ResolveScenario(scenario)
+    setup = GetTippingSetup(scenario)
+    meta = _meta(setup, config.eta)
+    geometry = meta.geometry()
+
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat=meshcat))
+    arm, fingertip = MakeArmPlant(scenario)
+    kin = builder.AddNamedSystem(
+        "kinematics", FingertipKinematics(arm, fingertip, arm.GetFrameByName(SENSOR_FRAME))
+    )
+    builder.Connect(station.GetOutputPort("irb120.position_measured"), kin.get_input_port())
+
+    if config.tilt == "vision":
+        tilt = _add_tag_tilt(builder, station, scenario, setup)
+    else:
+        tilt = builder.AddNamedSystem(
+            "tilt", TruthTilt(setup.pivot_axis_W, config.tilt_noise, seed=config.seed + 1)
+        )
+        builder.Connect(station.GetOutputPort("object.pose"), tilt.GetInputPort("object.pose"))
+    truth = builder.AddNamedSystem(
+        "truth_tilt",
+        TruthTilt(
+            setup.pivot_axis_W,
+            TiltNoiseConfig(rate_hz=100.0, sd_deg=0.0, zero_offset_deg=0.0, drop_prob=0.0),
+        ),
+    )
+    builder.Connect(station.GetOutputPort("object.pose"), truth.GetInputPort("object.pose"))
+    truth_log = LogVectorOutput(truth.GetOutputPort("theta_true"), builder, 0.01)
+
+    online = config.online or OnlineConfig()
+    online = dataclasses.replace(online, eta=config.eta)
+    est = builder.AddNamedSystem(
+        "estimator",
+        OnlineTipEstimator(geometry, meta, online, rate_hz=scenario.ft_sensor.rate_hz),
+    )
+    builder.Connect(station.GetOutputPort("ft_sensor.wrench"), est.GetInputPort("ft_sensor.wrench"))
+    builder.Connect(kin.GetOutputPort("fingertip.position"), est.GetInputPort("fingertip.position"))
+    builder.Connect(kin.GetOutputPort("sensor.rotation"), est.GetInputPort("sensor.rotation"))
+    builder.Connect(tilt.GetOutputPort("theta"), est.GetInputPort("theta"))
+    builder.Connect(tilt.GetOutputPort("tag_visible"), est.GetInputPort("tag_visible"))
+
+    # Start pose and how fast the tilt grows per metre of push (rigid contact kinematics).
+    plant_context = arm.CreateDefaultContext()
+    arm.SetPositions(plant_context, np.asarray(scenario.q0))
+    X_WF0 = fingertip.CalcPoseInWorld(plant_context)
+    lever = float(X_WF0.translation()[2] - setup.pivot_point_W[2])
+    push = PushConfig(controller=config.controller, limits=config.limits)
+    ctrl = builder.AddNamedSystem(
+        "controller",
+        PushRetractController(
+            X_WF0,
+            setup.push_direction_W,
+            push,
+            dtheta_dx=1.0 / lever,
+            period_s=config.diffik_period_s,
+        ),
+    )
+    for name in ("retract", "contact", "force", "f_safe", "force_model"):
+        builder.Connect(est.GetOutputPort(name), ctrl.GetInputPort(name))
+    builder.Connect(est.GetOutputPort("theta"), ctrl.GetInputPort("theta"))
+    builder.Connect(ctrl.GetOutputPort("ft_sensor.tare"), station.GetInputPort("ft_sensor.tare"))
+    builder.Connect(ctrl.GetOutputPort("phase"), est.GetInputPort("phase"))
+
+    safety = builder.AddNamedSystem(
+        "safety", SafetyMonitor(config.safety, geometry, period_s=1.0 / scenario.ft_sensor.rate_hz)
+    )
+    builder.Connect(
+        station.GetOutputPort("ft_sensor.wrench"), safety.GetInputPort("ft_sensor.wrench")
+    )
+    builder.Connect(tilt.GetOutputPort("theta"), safety.GetInputPort("theta"))
+    builder.Connect(tilt.GetOutputPort("theta_age"), safety.GetInputPort("theta_age"))
+    builder.Connect(
+        kin.GetOutputPort("fingertip.position"), safety.GetInputPort("fingertip.position")
+    )
+    builder.Connect(est.GetOutputPort("theta_star"), safety.GetInputPort("theta_star"))
+    builder.Connect(est.GetOutputPort("contact"), safety.GetInputPort("contact"))
+    builder.Connect(ctrl.GetOutputPort("phase"), safety.GetInputPort("phase"))
+    builder.Connect(safety.GetOutputPort("abort"), ctrl.GetInputPort("abort"))
+
+    params = DifferentialInverseKinematicsParameters(arm.num_positions(), arm.num_velocities())
+    params.set_joint_position_limits((arm.GetPositionLowerLimits(), arm.GetPositionUpperLimits()))
+    v_max = arm.GetVelocityUpperLimits()
+    params.set_joint_velocity_limits((-v_max, v_max))
+    params.set_nominal_joint_position(np.asarray(scenario.q0))
+    params.set_joint_centering_gain(np.zeros((6, 6)))
+    diffik = builder.AddNamedSystem(
+        "diffik",
+        DifferentialInverseKinematicsIntegrator(arm, fingertip, config.diffik_period_s, params),
+    )
+    builder.Connect(ctrl.GetOutputPort("X_WE_desired"), diffik.GetInputPort("X_AE_desired"))
+    builder.Connect(station.GetOutputPort("irb120.state"), diffik.GetInputPort("robot_state"))
+    # Open loop: the integrator tracks its own joint state (no sag-induced drift feedback).
+    use_state = builder.AddNamedSystem(
+        "diffik_open_loop", ConstantValueSource(AbstractValue.Make(False))
+    )
+    builder.Connect(use_state.get_output_port(), diffik.GetInputPort("use_robot_state"))
+    # DiffIK updates in steps every diffik_period_s; the station differentiates its input to
+    # get the PD's desired velocity, so steps would shake the arm (and alias into the F/T
+    # samples as a fake steady force). A first-order filter makes the command smooth.
+    # Two cascaded first-order filters: the 250 Hz staircase is attenuated to a few per cent
+    # of the speed's own size, at the cost of 2 x command_filter_s of lag.
+    smooth = [
+        builder.AddNamedSystem(
+            f"command_filter{i}", FirstOrderLowPassFilter(config.command_filter_s, 6)
+        )
+        for i in range(2)
+    ]
+    builder.Connect(diffik.GetOutputPort("joint_positions"), smooth[0].get_input_port())
+    builder.Connect(smooth[0].get_output_port(), smooth[1].get_input_port())
+    builder.Connect(smooth[1].get_output_port(), station.GetInputPort("irb120.position"))
+
+    diagram = builder.Build()
+    diagram.set_name("tipdrake_trial")
+    return TrialDiagram(
+        diagram, station, est, ctrl, safety, tilt, truth_log, meta, geometry, scenario
+    )
+
+
+def _add_tag_tilt(builder, station, scenario: Scenario, setup):
+    from tipdrake.objects import TAG_ID, TAG_SIZE
+    from tipdrake.station import CameraPoseOf
+    from tipdrake.systems.tag_tilt import TagTilt
+    from tipdrake.vision.intrinsics import CameraIntrinsics as Intrinsics
+
+    cam = scenario.camera
+    intrinsics = Intrinsics.from_fov_y(cam.width, cam.height, cam.fov_y)
+    X_WC = CameraPoseOf(scenario)
+    tilt = builder.AddNamedSystem(
+        "tilt",
+        TagTilt(
+            intrinsics,
+            TAG_SIZE,
+            tag_id=TAG_ID,
+            axis_W=setup.pivot_axis_W,
+            X_WC=X_WC,
+            rate_hz=cam.rate_hz,
+        ),
+    )
+    builder.Connect(
+        station.GetOutputPort("camera0.rgb_image"), tilt.GetInputPort("camera0.rgb_image")
+    )
+    return tilt
+
+
+def run_trial(
+    config: TrialConfig,
+    meshcat=None,
+    progress: Callable[[float, str], None] | None = None,
+) -> tuple[TrialResult, TrialDiagram, Simulator]:
+    """Build and simulate one trial until the controller is done (or max_sim_s)."""
+    td = BuildTrialDiagram(config, meshcat=meshcat)
+    diagram = td.diagram
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diffik_context = td.diagram.GetSubsystemByName("diffik").GetMyMutableContextFromRoot(context)
+    td.diagram.GetSubsystemByName("diffik").SetPositions(diffik_context, np.asarray(td.scenario.q0))
+    for i in range(2):
+        filt = td.diagram.GetSubsystemByName(f"command_filter{i}")
+        filt.set_initial_output_value(
+            filt.GetMyMutableContextFromRoot(context), np.asarray(td.scenario.q0)
+        )
+    if meshcat is not None:
+        from tipdrake.replay import StartRecording
+
+        StartRecording(td.station)
+    simulator.Initialize()
+    ctrl_context = td.controller.GetMyContextFromRoot(context)
+    start = time.perf_counter()
+    t = 0.0
+    while t < config.max_sim_s:
+        t = min(t + 0.5, config.max_sim_s)
+        simulator.AdvanceTo(t)
+        st = td.controller.state(ctrl_context)
+        if progress is not None:
+            progress(t, Phase(st.phase).name.lower())
+        if td.controller.logic.done(st, t):
+            break
+    wall = time.perf_counter() - start
+    return _collect(td, simulator, config, t, wall), td, simulator
+
+
+def _collect(td: TrialDiagram, simulator: Simulator, config: TrialConfig, t_end, wall):
+    context = simulator.get_context()
+    est = td.estimator.estimator(td.estimator.GetMyContextFromRoot(context))
+    st = td.controller.state(td.controller.GetMyContextFromRoot(context))
+    safety_ctx = td.safety.GetMyContextFromRoot(context)
+    fault = td.safety.GetOutputPort("fault_reason").Eval(safety_ctx)
+    trial = est.trial()
+    online = est.full_fit() if est.n_samples > 100 else None
+    offline = estimate(trial)
+    log = td.truth_log.FindLog(context)
+    theta_true = log.data()[0]
+    theta_star_true = float(np.arctan2(td.meta.geometry().d, td.meta.truth["z_c"]))
+    max_theta = float(np.max(theta_true)) if theta_true.size else 0.0
+    toppled = bool(max_theta >= theta_star_true)
+    done = td.controller.logic.done(st, t_end)
+    status, reason = "ok", ""
+    if fault:
+        status, reason = "refused", f"safety: {fault}"
+    elif st.phase == Phase.ABORT_RETRACT or (st.phase == Phase.HOLD and st.reason):
+        status, reason = "refused", st.reason
+    elif not done:
+        status, reason = "refused", f"the trial did not finish within {config.max_sim_s:.0f} s"
+    elif not offline.ok:
+        status, reason = "refused", offline.reason
+    if toppled:
+        status, reason = "refused", "the object toppled"
+    # The push-retract cycle: first contact until the finger is back at its start.
+    cycle = float(st.t_home - st.t_contact) if np.isfinite(st.t_home - st.t_contact) else 0.0
+    return TrialResult(
+        status=status,
+        reason=reason,
+        online=online,
+        offline=offline,
+        trial=trial,
+        cycle_s=cycle,
+        max_theta_true=max_theta,
+        theta_star_true=theta_star_true,
+        toppled=toppled,
+        sim_s=float(context.get_time()),
+        wall_s=wall,
+        fault=str(fault),
+        phase=Phase(st.phase).name.lower(),
+    )
