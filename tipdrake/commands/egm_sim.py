@@ -2,12 +2,17 @@
 
 For dry runs of `tipdrake run` and for trying the EGM link by hand: the emulator streams
 EgmRobot to --host:--port every 4 ms like the IRB120 controller, follows the replies with a
-first-order joint model, and injects the faults asked for. It prints a status line every
---status-every seconds until Ctrl-C (or --duration).
+joint model, and injects the faults asked for. The joint model is ABB's first-order
+joint-mode law (--plant first-order, the default: starts instantly, no physics), or the Drake
+simulation station of --scenario (--plant drake: the arm, the tool and the object are
+simulated, and the Net F/T emulator streams the simulated sensor's raw reading). It prints a
+status line every --status-every seconds until Ctrl-C (or --duration).
 """
 
 import argparse
+import contextlib
 import time
+from pathlib import Path
 
 from tipdrake.errors import UsageError
 
@@ -21,7 +26,23 @@ def register(subparsers) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address of the PC running tipdrake")
     p.add_argument("--port", type=int, default=6510, help="the PC's EGM port")
     p.add_argument("--cycle-ms", type=float, default=4.0, help="robot cycle (default 4 ms)")
-    p.add_argument("--q0", default="0,0,0,0,30,0", help="initial joints, deg, comma-separated")
+    p.add_argument(
+        "--plant",
+        choices=("first-order", "drake"),
+        default="first-order",
+        help="what moves the joints: ABB's first-order law, or the Drake station of --scenario",
+    )
+    p.add_argument(
+        "--scenario",
+        default=None,
+        help="scenario YAML for --plant drake (default: models/scenarios/box.yaml)",
+    )
+    p.add_argument(
+        "--q0",
+        default=None,
+        help="initial joints, deg, comma-separated (default: 0,0,0,0,30,0; with --plant drake "
+        "the scenario's q0)",
+    )
     p.add_argument("--loss", type=float, default=0.0, help="probability a message is dropped")
     p.add_argument("--duplicate", type=float, default=0.0, help="probability of a duplicate")
     p.add_argument("--reorder", type=float, default=0.0, help="probability of a swap")
@@ -35,6 +56,9 @@ def register(subparsers) -> None:
     p.add_argument("--duration", type=float, default=None, help="exit after S seconds")
     p.add_argument("--status-every", type=float, default=1.0, help="status line period, s")
     p.set_defaults(handler=_run)
+
+
+_DEFAULT_Q0_DEG = "0,0,0,0,30,0"
 
 
 def _probability(args: argparse.Namespace, name: str) -> float:
@@ -82,47 +106,74 @@ def _run(args: argparse.Namespace) -> int:
     )
     if args.cycle_ms <= 0 or args.status_every <= 0 or args.netft_rate <= 0:
         raise UsageError("--cycle-ms, --status-every and --netft-rate must be > 0")
-    config = EgmEmulatorConfig(
-        host=args.host,
-        port=_port(args.port, "--port"),
-        cycle_s=args.cycle_ms * 1e-3,
-        q0=np.radians(_parse_q0_deg(args.q0)).tolist(),
-        faults=faults,
-    )
-    try:
-        emulator = EgmRobotEmulator(config)
-    except OSError as e:
-        raise UsageError(f"cannot open a UDP socket towards {args.host}: {e}") from None
-    netft = None
-    if args.netft_port is not None:
-        netft_config = NetFtEmulatorConfig(
-            address=args.host, port=_port(args.netft_port, "--netft-port"), rate_hz=args.netft_rate
+    if args.scenario is not None and args.plant != "drake":
+        raise UsageError("--scenario needs --plant drake")
+    port = _port(args.port, "--port")
+    netft_port = None if args.netft_port is None else _port(args.netft_port, "--netft-port")
+    q0 = None if args.q0 is None else np.radians(_parse_q0_deg(args.q0))
+    with contextlib.ExitStack() as cleanup:  # unwinds: Net F/T, robot, then the rig
+        rig = None
+        if args.plant == "drake":
+            rig = cleanup.enter_context(_make_rig(args.scenario, q0))
+            q0 = rig.position()
+        elif q0 is None:
+            q0 = np.radians(_parse_q0_deg(_DEFAULT_Q0_DEG))
+        config = EgmEmulatorConfig(
+            host=args.host, port=port, cycle_s=args.cycle_ms * 1e-3, q0=q0.tolist(), faults=faults
         )
         try:
-            netft = NetFtEmulator(netft_config)
+            emulator = EgmRobotEmulator(config, model=rig)
         except OSError as e:
-            emulator.stop()
-            raise UsageError(f"cannot listen on {args.host}:{args.netft_port}: {e}") from None
-        netft.start()
-    emulator.start()
-    print(f"egm-sim: robot -> {args.host}:{args.port} every {args.cycle_ms:g} ms", flush=True)
-    if netft is not None:
-        host, port = netft.local_address
-        print(f"egm-sim: Net F/T RDT server on {host}:{port}", flush=True)
-    t0 = time.monotonic()
-    end = float("inf") if args.duration is None else t0 + args.duration
-    try:
+            raise UsageError(f"cannot open a UDP socket towards {args.host}: {e}") from None
+        cleanup.callback(emulator.stop)
+        netft = None
+        if netft_port is not None:
+            netft_config = NetFtEmulatorConfig(
+                address=args.host, port=netft_port, rate_hz=args.netft_rate
+            )
+            try:
+                netft = NetFtEmulator(
+                    netft_config, wrench_source=None if rig is None else rig.wrench_source
+                )
+            except OSError as e:
+                raise UsageError(f"cannot listen on {args.host}:{netft_port}: {e}") from None
+            cleanup.callback(netft.stop)
+            netft.start()
+        emulator.start()
+        print(f"egm-sim: robot -> {args.host}:{port} every {args.cycle_ms:g} ms", flush=True)
+        if rig is not None:
+            print(
+                f"egm-sim: Drake station, object {rig.scenario.object}, "
+                f"q0 [deg] = [{', '.join(f'{v:.2f}' for v in np.degrees(q0))}]",
+                flush=True,
+            )
+        if netft is not None:
+            host, bound_port = netft.local_address
+            print(f"egm-sim: Net F/T RDT server on {host}:{bound_port}", flush=True)
+        t0 = time.monotonic()
+        end = float("inf") if args.duration is None else t0 + args.duration
         while time.monotonic() < end:
             time.sleep(max(0.0, min(args.status_every, end - time.monotonic())))
-            print(_status_line(time.monotonic() - t0, emulator, netft), flush=True)
-    finally:
-        emulator.stop()
-        if netft is not None:
-            netft.stop()
+            print(_status_line(time.monotonic() - t0, emulator, netft, rig), flush=True)
     return 0
 
 
-def _status_line(t: float, emulator, netft) -> str:
+def _make_rig(scenario_file: str | None, q0_rad):
+    """The Drake station of the scenario (default: the box), q0 overridden when given."""
+    from tipdrake.hardware.sim_rig import SimulatedRig
+    from tipdrake.objects import models_dir
+    from tipdrake.station import LoadScenario
+
+    path = models_dir() / "scenarios" / "box.yaml" if scenario_file is None else Path(scenario_file)
+    if not path.is_file():
+        raise UsageError(f"--scenario {path}: no such file")
+    scenario = LoadScenario(str(path))
+    if q0_rad is not None:
+        scenario.q0 = [float(v) for v in q0_rad]
+    return SimulatedRig(scenario)
+
+
+def _status_line(t: float, emulator, netft, rig) -> str:
     import numpy as np
 
     s = emulator.stats
@@ -132,6 +183,13 @@ def _status_line(t: float, emulator, netft) -> str:
         f"reord {s.reordered}  delayed {s.delayed}  replies {s.replies} (bad {s.bad_replies})  "
         f"q[deg]=[{', '.join(f'{v:.2f}' for v in q)}]"
     )
+    if rig is not None:
+        timing, reading = rig.timing(), rig.latest()
+        line += (
+            f"  plant t={reading.sim_time:.2f} s  step {timing.mean_step * 1e3:.2f}/"
+            f"{timing.p99_step * 1e3:.2f} ms (mean/p99)  overruns {timing.overruns}  "
+            f"|f|={np.linalg.norm(reading.wrench[3:]):.3f} N"
+        )
     if netft is not None:
         line += f"  netft {'streaming' if netft.streaming else 'idle'} {netft.records_sent} rec"
     return line

@@ -10,7 +10,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from tipdrake.control.mpc_speed import ForceModel
-from tipdrake.control.push_logic import Phase, PushConfig, PushLogic, PushState
+from tipdrake.control.push_logic import PushConfig, PushLogic, PushState
 
 
 class PushRetractController(LeafSystem):
