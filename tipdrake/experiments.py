@@ -39,7 +39,7 @@ from tipdrake.control.push_logic import Phase, PushConfig
 from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.estimation.estimate import Estimate, estimate
 from tipdrake.estimation.online import OnlineConfig
-from tipdrake.mechanics import PivotGeometry
+from tipdrake.mechanics import OnsetVerdict, PivotGeometry, onset_verdict
 from tipdrake.noise import TiltNoiseConfig
 from tipdrake.station import (
     SENSOR_FRAME,
@@ -65,7 +65,8 @@ class TrialConfig:
     tilt: str = "truth"  # or "vision" (render the tag and detect it)
     seed: int = 0
     tilt_noise: TiltNoiseConfig = field(default_factory=TiltNoiseConfig)
-    limits: SpeedLimits = field(default_factory=SpeedLimits)
+    # latency: the estimator's debounce and force filter, the command filters and arm lag.
+    limits: SpeedLimits = field(default_factory=lambda: SpeedLimits(latency_s=0.1))
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     online: OnlineConfig | None = None  # eta is taken from `eta`
     max_sim_s: float = 150.0
@@ -136,6 +137,24 @@ def _meta(setup, eta: float) -> TrialMeta:
         eta=eta,
         object=setup.name,
         truth={"mass": float(setup.mass), "z_c": float(setup.z_c)},
+    )
+
+
+def check_feasibility(config: TrialConfig) -> OnsetVerdict:
+    """Does the object tip before it slides at the scenario's push height? (mass-free: both
+    onset forces scale with the weight). Decided from geometry and friction alone, before
+    anything moves, so an inadmissible object is refused, not attempted."""
+    scenario = ResolveScenario(config.scenario)
+    setup = GetTippingSetup(scenario)
+    u = np.asarray(setup.push_direction_W)
+    face_offset = float((np.asarray(setup.pivot_point_W) - np.asarray(setup.p_W_near_face)) @ u)
+    return onset_verdict(
+        mass=1.0,
+        d=setup.d,
+        push_height=float(setup.push_height - setup.pivot_point_W[2]),
+        face_offset=face_offset,
+        mu_table=scenario.table_friction,
+        mu_finger=scenario.fingertip_friction,
     )
 
 

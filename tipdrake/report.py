@@ -51,3 +51,25 @@ def estimate_table(est: Estimate, label: str = "") -> str:
     lines.append(tail)
     lines.extend(f"note: {n}" for n in est.notes)
     return "\n".join(lines)
+
+
+def simulate_table(result, config) -> str:
+    """`tipdrake simulate`'s summary: online and offline estimates, truth, the cycle."""
+    lines = [
+        f"{result.trial.meta.object}: eta {config.eta:g}, controller {config.controller}, "
+        f"tilt {config.tilt}, seed {config.seed}",
+        f"status: {result.status.upper()}" + (f" — {result.reason}" if result.reason else ""),
+    ]
+    if result.online is not None:
+        lines += ["", estimate_table(result.online, "online estimate (in the loop):")]
+    lines += ["", estimate_table(result.offline, "offline refit of the recorded log:")]
+    lines += [
+        "",
+        f"cycle {result.cycle_s:.1f} s   max tilt {np.rad2deg(result.max_theta_true):.2f} deg "
+        f"(theta* {np.rad2deg(result.theta_star_true):.2f} deg, toppled: "
+        f"{'YES' if result.toppled else 'no'})   simulated {result.sim_s:.1f} s in "
+        f"{result.wall_s:.1f} s (real-time factor {result.real_time_factor:.2f})",
+    ]
+    if result.fault:
+        lines.append(f"safety: {result.fault}")
+    return "\n".join(lines)

@@ -1,0 +1,158 @@
+"""`tipdrake simulate`: one closed-loop sub-critical tipping experiment in Drake.
+
+Exit codes: 0 estimate made, 1 refused (feasibility, safety or the data; reason printed),
+2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from tipdrake.errors import UsageError
+
+OBJECTS = ("box", "heart", "flashlight", "monitor")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate",
+        help="simulate one push-retract tipping experiment and estimate m, z_c, theta*",
+        description="Run the IRB120 push-retract experiment on an object in Drake: the online "
+        "estimator triggers the retract at eta * F_max, the safety monitor keeps it from "
+        "toppling, and the recorded log is refitted offline. Exit code 0: estimate made; "
+        "1: refused (reason printed); 2: bad input.",
+    )
+    p.add_argument(
+        "--object",
+        default="box",
+        help="box, heart, flashlight, monitor, or PATH.sdf (default: box)",
+    )
+    p.add_argument(
+        "--eta",
+        type=float,
+        default=0.1,
+        help="safety margin: retract when the force falls to eta * F_max (0..1)",
+    )
+    p.add_argument(
+        "--controller",
+        choices=("mpc", "constant"),
+        default="mpc",
+        help="mpc: speed-scheduled push (default); constant: the paper's 5 mm/s",
+    )
+    p.add_argument(
+        "--tilt",
+        choices=("truth", "vision"),
+        default="truth",
+        help="tilt from the object's pose with tag noise (truth, default) or from "
+        "rendered AprilTag images (vision)",
+    )
+    p.add_argument(
+        "--scenario",
+        metavar="YAML",
+        help="a scenario file (models/scenarios/*.yaml); --object overrides its object",
+    )
+    p.add_argument(
+        "--out", metavar="DIR", help="write trial.csv + trial.json, fit.png and replay.html here"
+    )
+    p.add_argument("--json", action="store_true", help="print the JSON result instead of a table")
+    p.add_argument(
+        "--meshcat", action="store_true", help="show the run live in Meshcat (prints the URL)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.set_defaults(handler=run)
+
+
+def _scenario(args):
+    from tipdrake.objects import models_dir
+    from tipdrake.station import LoadScenario
+
+    if args.scenario:
+        if not Path(args.scenario).is_file():
+            raise UsageError(f"--scenario {args.scenario}: file not found")
+        scenario = LoadScenario(filename=args.scenario)
+        if args.object != "box" or not args.scenario:
+            scenario.object = args.object
+        return scenario
+    obj = args.object
+    if obj in OBJECTS:
+        return LoadScenario(filename=str(models_dir() / "scenarios" / f"{obj}.yaml"))
+    if not obj.endswith(".sdf"):
+        raise UsageError(f"--object {obj}: use one of {', '.join(OBJECTS)} or a .sdf path")
+    if not Path(obj).is_file():
+        raise UsageError(f"--object {obj}: file not found")
+    scenario = LoadScenario(filename=str(models_dir() / "scenarios" / "default.yaml"))
+    scenario.object = str(Path(obj).resolve())
+    return scenario
+
+
+def run(args: argparse.Namespace) -> int:
+    if not 0.0 < args.eta < 1.0:
+        raise UsageError(f"--eta {args.eta}: must be between 0 and 1 (exclusive)")
+    out_dir = Path(args.out) if args.out else None
+    if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
+        raise UsageError(f"--out {out_dir}: exists and is not a directory")
+
+    from tipdrake.experiments import TrialConfig, check_feasibility, run_trial
+    from tipdrake.report import simulate_table
+
+    scenario = _scenario(args)
+    config = TrialConfig(
+        scenario=scenario,
+        eta=args.eta,
+        controller=args.controller,
+        tilt=args.tilt,
+        seed=args.seed,
+    )
+    verdict = check_feasibility(config)
+    if not verdict.feasible:
+        reason = f"not attempted: {verdict.reason}"
+        if args.json:
+            print(json.dumps({"status": "refused", "reason": reason}, indent=2))
+        else:
+            print(f"status: REFUSED — {reason}")
+        return 1
+
+    meshcat = None
+    if args.meshcat or out_dir is not None:
+        from tipdrake.replay import StartHeadlessMeshcat
+
+        meshcat = StartHeadlessMeshcat()
+        if args.meshcat:
+            print(f"meshcat: {meshcat.web_url()}", file=sys.stderr)
+    start = time.perf_counter()
+
+    def progress(t: float, phase: str) -> None:
+        wall = time.perf_counter() - start
+        print(
+            f"\rsimulating {scenario.object}: t = {t:5.1f} s  {phase:<13} (wall {wall:5.1f} s)",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    result, trial_diagram, _ = run_trial(config, meshcat=meshcat, progress=progress)
+    print(file=sys.stderr)
+    if out_dir is not None:
+        _write_outputs(out_dir, result, trial_diagram, meshcat)
+    if args.json:
+        print(json.dumps(result.to_json(), indent=2))
+    else:
+        print(simulate_table(result, config))
+        if out_dir is not None:
+            print(f"wrote {out_dir}/trial.csv, trial.json, fit.png, replay.html")
+    return 0 if result.status == "ok" else 1
+
+
+def _write_outputs(out_dir: Path, result, trial_diagram, meshcat) -> None:
+    from tipdrake.plots import plot_fit
+    from tipdrake.replay import WriteReplayHtml
+    from tipdrake.trial import write_trial
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_trial(result.trial, out_dir / "trial")
+    plot_fit(result.offline, out_dir / "fit.png", title=result.trial.meta.object or "")
+    WriteReplayHtml(trial_diagram.station, meshcat, out_dir / "replay.html")
