@@ -1,0 +1,47 @@
+"""Median wall time of one full offline estimate (conditioning, segmentation, kinematic
+tilt, push + retract + combined fits, confidence intervals) on a 10 s, 500 Hz trial.
+
+    python benchmarks/bench_fit.py [--repeat 200]
+
+Prints the machine's core count next to the figure: the paper reports 4.8-14.5 ms on an
+i7-13700H. The estimate is single-threaded (BLAS threads pinned to 1 here).
+"""
+
+import argparse
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from tipdrake.estimation.estimate import estimate  # noqa: E402
+from tipdrake.synthetic import SyntheticConfig, SyntheticObject, make_trial  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=200)
+    args = parser.parse_args()
+    # The paper's box, pushed at 12 mm/s to eta = 0.5: a 10 s log at 500 Hz.
+    trial = make_trial(SyntheticObject(name="box"), SyntheticConfig(eta=0.5, speed=0.012), seed=0)
+    for _ in range(5):
+        est = estimate(trial)
+    assert est.ok, est.reason
+    times = []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        estimate(trial)
+        times.append((time.perf_counter() - t0) * 1e3)
+    times = np.array(times)
+    print(
+        f"full estimate of a {trial.t[-1] - trial.t[0]:.1f} s, {len(trial)}-sample trial: "
+        f"median {np.median(times):.2f} ms, p90 {np.quantile(times, 0.9):.2f} ms "
+        f"({args.repeat} runs, {os.cpu_count()} cores, one thread)"
+    )
+
+
+if __name__ == "__main__":
+    main()
