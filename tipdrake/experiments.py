@@ -49,6 +49,7 @@ from tipdrake.station import (
     ResolveScenario,
     Scenario,
 )
+from tipdrake.systems.faults import FreezeAfter
 from tipdrake.systems.kinematics import FingertipKinematics
 from tipdrake.systems.online_estimator import OnlineTipEstimator
 from tipdrake.systems.push_controller import PushRetractController
@@ -70,6 +71,7 @@ class TrialConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     online: OnlineConfig | None = None  # eta is taken from `eta`
     max_sim_s: float = 150.0
+    freeze_wrench_at: float | None = None  # fault injection: the F/T stream freezes then
     diffik_period_s: float = 0.004
     command_filter_s: float = 0.01
 
@@ -200,7 +202,15 @@ def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
         "estimator",
         OnlineTipEstimator(geometry, meta, online, rate_hz=scenario.ft_sensor.rate_hz),
     )
-    builder.Connect(station.GetOutputPort("ft_sensor.wrench"), est.GetInputPort("ft_sensor.wrench"))
+    wrench = station.GetOutputPort("ft_sensor.wrench")
+    if config.freeze_wrench_at is not None:
+        freeze = builder.AddNamedSystem(
+            "fault_freeze_wrench",
+            FreezeAfter(6, config.freeze_wrench_at, 1.0 / scenario.ft_sensor.rate_hz),
+        )
+        builder.Connect(wrench, freeze.get_input_port())
+        wrench = freeze.get_output_port()
+    builder.Connect(wrench, est.GetInputPort("ft_sensor.wrench"))
     builder.Connect(kin.GetOutputPort("fingertip.position"), est.GetInputPort("fingertip.position"))
     builder.Connect(kin.GetOutputPort("sensor.rotation"), est.GetInputPort("sensor.rotation"))
     builder.Connect(tilt.GetOutputPort("theta"), est.GetInputPort("theta"))
@@ -231,9 +241,7 @@ def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
     safety = builder.AddNamedSystem(
         "safety", SafetyMonitor(config.safety, geometry, period_s=1.0 / scenario.ft_sensor.rate_hz)
     )
-    builder.Connect(
-        station.GetOutputPort("ft_sensor.wrench"), safety.GetInputPort("ft_sensor.wrench")
-    )
+    builder.Connect(wrench, safety.GetInputPort("ft_sensor.wrench"))
     builder.Connect(tilt.GetOutputPort("theta"), safety.GetInputPort("theta"))
     builder.Connect(tilt.GetOutputPort("theta_age"), safety.GetInputPort("theta_age"))
     builder.Connect(
@@ -284,6 +292,14 @@ def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
 
 
 def _add_tag_tilt(builder, station, scenario: Scenario, setup):
+    """TagTilt on the station's camera0, with the pivot axis seen from the pose the station
+    renders from (CameraPoseOf), so the same theta sign and rest as the truth tilt.
+
+    It ticks one millisecond (a plant step) after each camera frame: ticking together,
+    Drake's simultaneous updates would hand it the previous frame, 1/rate_hz of lag that
+    TruthTilt does not have and that changes the trial (measured: the box's mass estimate
+    moved 0.6 % at eta 0.5, against 0.1 % with the offset).
+    """
     from tipdrake.objects import TAG_ID, TAG_SIZE
     from tipdrake.station import CameraPoseOf
     from tipdrake.systems.tag_tilt import TagTilt
@@ -291,7 +307,6 @@ def _add_tag_tilt(builder, station, scenario: Scenario, setup):
 
     cam = scenario.camera
     intrinsics = Intrinsics.from_fov_y(cam.width, cam.height, cam.fov_y)
-    X_WC = CameraPoseOf(scenario)
     tilt = builder.AddNamedSystem(
         "tilt",
         TagTilt(
@@ -299,8 +314,9 @@ def _add_tag_tilt(builder, station, scenario: Scenario, setup):
             TAG_SIZE,
             tag_id=TAG_ID,
             axis_W=setup.pivot_axis_W,
-            X_WC=X_WC,
+            X_WC=CameraPoseOf(scenario),
             rate_hz=cam.rate_hz,
+            frame_offset_s=1e-3,
         ),
     )
     builder.Connect(
