@@ -32,6 +32,7 @@ from pydrake.systems.primitives import (
     ConstantValueSource,
     FirstOrderLowPassFilter,
     LogVectorOutput,
+    Multiplexer,
 )
 
 from tipdrake.control.mpc_speed import SpeedLimits
@@ -42,6 +43,7 @@ from tipdrake.estimation.online import OnlineConfig
 from tipdrake.mechanics import OnsetVerdict, PivotGeometry, onset_verdict
 from tipdrake.noise import TiltNoiseConfig
 from tipdrake.station import (
+    FINGERTIP_RADIUS,
     SENSOR_FRAME,
     GetTippingSetup,
     MakeArmPlant,
@@ -160,44 +162,28 @@ def check_feasibility(config: TrialConfig) -> OnsetVerdict:
     )
 
 
-def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
-    """The closed-loop diagram of one simulated push-retract trial."""
-    scenario = dataclasses.replace(config.scenario)
-    if config.tilt == "vision":
-        scenario.camera.enabled = True
-    scenario.ft_sensor.seed = config.seed
-    scenario = ResolveScenario(scenario)
-    setup = GetTippingSetup(scenario)
-    meta = _meta(setup, config.eta)
+def AddExperimentSystems(
+    builder: DiagramBuilder,
+    station,
+    tilt,
+    scenario: Scenario,
+    setup,
+    meta: TrialMeta,
+    config: TrialConfig,
+):
+    """Everything above the station, shared by simulation and the real arm: kinematics,
+    the online estimator, the push-retract controller, the safety monitor and differential
+    IK. `station` exports the DESIGN.md ports; `tilt` outputs theta, tag_visible, theta_age.
+    Returns (estimator, controller, safety)."""
     geometry = meta.geometry()
-
-    builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat=meshcat))
     arm, fingertip = MakeArmPlant(scenario)
     kin = builder.AddNamedSystem(
         "kinematics", FingertipKinematics(arm, fingertip, arm.GetFrameByName(SENSOR_FRAME))
     )
     builder.Connect(station.GetOutputPort("irb120.position_measured"), kin.get_input_port())
 
-    if config.tilt == "vision":
-        tilt = _add_tag_tilt(builder, station, scenario, setup)
-    else:
-        tilt = builder.AddNamedSystem(
-            "tilt", TruthTilt(setup.pivot_axis_W, config.tilt_noise, seed=config.seed + 1)
-        )
-        builder.Connect(station.GetOutputPort("object.pose"), tilt.GetInputPort("object.pose"))
-    truth = builder.AddNamedSystem(
-        "truth_tilt",
-        TruthTilt(
-            setup.pivot_axis_W,
-            TiltNoiseConfig(rate_hz=100.0, sd_deg=0.0, zero_offset_deg=0.0, drop_prob=0.0),
-        ),
-    )
-    builder.Connect(station.GetOutputPort("object.pose"), truth.GetInputPort("object.pose"))
-    truth_log = LogVectorOutput(truth.GetOutputPort("theta_true"), builder, 0.01)
-
     online = config.online or OnlineConfig()
-    online = dataclasses.replace(online, eta=config.eta)
+    online = dataclasses.replace(online, eta=config.eta, friction_arm=FINGERTIP_RADIUS)
     est = builder.AddNamedSystem(
         "estimator",
         OnlineTipEstimator(geometry, meta, online, rate_hz=scenario.ft_sensor.rate_hz),
@@ -263,7 +249,10 @@ def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
         DifferentialInverseKinematicsIntegrator(arm, fingertip, config.diffik_period_s, params),
     )
     builder.Connect(ctrl.GetOutputPort("X_WE_desired"), diffik.GetInputPort("X_AE_desired"))
-    builder.Connect(station.GetOutputPort("irb120.state"), diffik.GetInputPort("robot_state"))
+    state = builder.AddNamedSystem("irb120_state_mux", Multiplexer([6, 6]))
+    builder.Connect(station.GetOutputPort("irb120.position_measured"), state.get_input_port(0))
+    builder.Connect(station.GetOutputPort("irb120.velocity_estimated"), state.get_input_port(1))
+    builder.Connect(state.get_output_port(), diffik.GetInputPort("robot_state"))
     # Open loop: the integrator tracks its own joint state (no sag-induced drift feedback).
     use_state = builder.AddNamedSystem(
         "diffik_open_loop", ConstantValueSource(AbstractValue.Make(False))
@@ -283,7 +272,40 @@ def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
     builder.Connect(diffik.GetOutputPort("joint_positions"), smooth[0].get_input_port())
     builder.Connect(smooth[0].get_output_port(), smooth[1].get_input_port())
     builder.Connect(smooth[1].get_output_port(), station.GetInputPort("irb120.position"))
+    return est, ctrl, safety
 
+
+def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
+    """The closed-loop diagram of one simulated push-retract trial."""
+    scenario = dataclasses.replace(config.scenario)
+    if config.tilt == "vision":
+        scenario.camera.enabled = True
+    scenario.ft_sensor.seed = config.seed
+    scenario = ResolveScenario(scenario)
+    setup = GetTippingSetup(scenario)
+    meta = _meta(setup, config.eta)
+    geometry = meta.geometry()
+
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat=meshcat))
+    if config.tilt == "vision":
+        tilt = _add_tag_tilt(builder, station, scenario, setup)
+    else:
+        tilt = builder.AddNamedSystem(
+            "tilt", TruthTilt(setup.pivot_axis_W, config.tilt_noise, seed=config.seed + 1)
+        )
+        builder.Connect(station.GetOutputPort("object.pose"), tilt.GetInputPort("object.pose"))
+    truth = builder.AddNamedSystem(
+        "truth_tilt",
+        TruthTilt(
+            setup.pivot_axis_W,
+            TiltNoiseConfig(rate_hz=100.0, sd_deg=0.0, zero_offset_deg=0.0, drop_prob=0.0),
+        ),
+    )
+    builder.Connect(station.GetOutputPort("object.pose"), truth.GetInputPort("object.pose"))
+    truth_log = LogVectorOutput(truth.GetOutputPort("theta_true"), builder, 0.01)
+
+    est, ctrl, safety = AddExperimentSystems(builder, station, tilt, scenario, setup, meta, config)
     diagram = builder.Build()
     diagram.set_name("tipdrake_trial")
     return TrialDiagram(

@@ -31,6 +31,12 @@ class OnlineConfig:
     debounce_s: float = 0.03  # the force must stay below eta F_max this long
     min_drop: float = 0.1  # tipping has begun once the force fell this far below F_max
     model_min_samples: int = 50  # tipping samples before the force model is "valid"
+    # m, the known lever of finger friction about the logged point (a ball fingertip's
+    # radius). The online model is fitted on the push alone, where friction cannot be told
+    # apart from the weight (the offline joint fit can): without this correction theta* is
+    # predicted short by friction -- by 3 deg on the heart -- and the watchdog would stop
+    # good trials. 0 = unknown.
+    friction_arm: float = 0.0
 
 
 class _Buffer:
@@ -78,6 +84,13 @@ class OnlineEstimator:
         self._n_model = 0
         self.theta = 0.0
         self.last_fit: Estimate | None = None
+        # Force bias left after the tare, averaged while out of contact before the push and
+        # removed from everything the trigger and the model see (not from the log: the
+        # offline fit estimates it itself, before and after). A 0.05 N bias is most of
+        # F_safe on a light object; uncorrected it moves the trigger and theta*.
+        self._bias_sum = [0.0, 0.0, 0.0]
+        self._bias_n = 0
+        self.bias = (0.0, 0.0, 0.0)
 
     def __deepcopy__(self, memo) -> OnlineEstimator:
         """Shared, not copied. Drake copies a system's abstract state on every unrestricted
@@ -92,6 +105,13 @@ class OnlineEstimator:
         fx, fy, fz = float(F_W[0]), float(F_W[1]), float(F_W[2])
         px, py, pz = float(p_W[0]), float(p_W[1]), float(p_W[2])
         self._buf.append((t, fx, fy, fz, px, py, pz, theta, 1.0 if tag_visible else 0.0))
+        if not self.contact and not self.retract:
+            b = self._bias_sum
+            b[0], b[1], b[2] = b[0] + fx, b[1] + fy, b[2] + fz
+            self._bias_n += 1
+            n = self._bias_n
+            self.bias = (b[0] / n, b[1] / n, b[2] / n)
+        fx, fy, fz = fx - self.bias[0], fy - self.bias[1], fz - self.bias[2]
         dt = t - self._last_t if self._last_t == self._last_t else 0.0  # NaN-safe first
         self._last_t = t
         c = self.config
@@ -102,6 +122,10 @@ class OnlineEstimator:
         rx, ry, rz = px - self._pivot[0], py - self._pivot[1], pz - self._pivot[2]
         e = self._axis
         tau = e[0] * (ry * fz - rz * fy) + e[1] * (rz * fx - rx * fz) + e[2] * (rx * fy - ry * fx)
+        if c.friction_arm and theta == theta:
+            # Remove the friction moment r f, f = F . t(theta), t = face direction upwards.
+            f_t = math.cos(theta) * fz + math.sin(theta) * f_push
+            tau -= c.friction_arm * f_t
         self.force += alpha * (f_push - self.force)
         self.torque += alpha * (tau - self.torque)
         if tag_visible and theta == theta:
