@@ -76,3 +76,21 @@ def smooth(x: np.ndarray, rate_hz: float, settings: FilterSettings) -> np.ndarra
     if k <= settings.savgol_order:
         return x
     return convolve1d(x, _savgol(k, settings.savgol_order), axis=0, mode="nearest")
+
+
+@lru_cache(maxsize=32)
+def _savgol_deriv(window: int, order: int, deriv: int, delta: float) -> np.ndarray:
+    return savgol_coeffs(window, order, deriv=deriv, delta=delta)
+
+
+def smooth_derivative(
+    x: np.ndarray, rate_hz: float, settings: FilterSettings, deriv: int = 1, seconds: float = 0.3
+) -> np.ndarray:
+    """The deriv-th time derivative by Savitzky-Golay (order deriv + 1) over `seconds`."""
+    order = deriv + 1
+    k = odd_window(seconds, rate_hz, minimum=order + 2)
+    k = min(k, len(x) - 1 + len(x) % 2)
+    if k <= order:
+        return np.zeros_like(x)
+    coeffs = _savgol_deriv(k, order, deriv, 1.0 / rate_hz)
+    return convolve1d(x, coeffs, axis=0, mode="nearest")

@@ -19,11 +19,12 @@ from tipdrake.estimation.conditioning import (
     block_size,
     despike_decimate,
     smooth,
+    smooth_derivative,
 )
 from tipdrake.estimation.fit import FitData, FitResult, fit_models
 from tipdrake.estimation.segmentation import Segmentation, segment, white_noise_sd
 from tipdrake.estimation.tilt import ContactPrior, refine_tilt, tag_frames
-from tipdrake.mechanics import face_tangent, pivot_torque, theta_star
+from tipdrake.mechanics import cross, face_tangent, pivot_torque, theta_star
 from tipdrake.trial import Trial
 
 MIN_FIT_SAMPLES = 15
@@ -212,7 +213,12 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         rho = np.hypot(p_O[:, 0], p_O[:, 2])
         u = np.clip(tilt.standoff, -0.999 * rho, 0.999 * rho)
         systematic.append((slope / np.sqrt(rho**2 - u**2), tilt.standoff_se))
-    data = FitData(theta, tau, f_t, systematic)
+    # I theta'': the tilt's second derivative, from the kinematic tilt (smooth: encoders);
+    # a tag tilt's second derivative is noise, so without it the term is left out.
+    theta_ddot = None
+    if tilt.source == "kinematic":
+        theta_ddot = smooth_derivative(theta, rate, fl, deriv=2)
+    data = FitData(theta, tau, f_t, systematic, theta_ddot)
 
     push_sel = np.arange(*seg.push)[usable[seg.push[0] : seg.push[1]]]
     retract_sel = np.arange(*seg.retract)[usable[seg.retract[0] : seg.retract[1]]]
@@ -352,4 +358,4 @@ def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
 
 def _baseline_sensitivity(geometry, p_W: np.ndarray) -> np.ndarray:
     """d tau / d (force bias along x, y, z of W) per sample: axis . (r x e_i) = (axis x r)_i."""
-    return np.cross(geometry.axis, p_W - geometry.pivot_point)
+    return cross(geometry.axis, p_W - geometry.pivot_point)

@@ -36,6 +36,7 @@ class FitData:
     f_t: np.ndarray  # (n,) N, measured force along the face
     systematic: list[tuple[np.ndarray, float]] = field(default_factory=list)
     # each: (d tau_measured / d error, per sample), standard error of that error source
+    theta_ddot: np.ndarray | None = None  # (n,) rad/s^2: fit the inertia term I theta''
 
     def subset(self, mask: np.ndarray) -> FitData:
         return FitData(
@@ -43,6 +44,7 @@ class FitData:
             self.tau[mask],
             self.f_t[mask],
             [(s[mask], se) for s, se in self.systematic],
+            None if self.theta_ddot is None else self.theta_ddot[mask],
         )
 
 
@@ -52,6 +54,7 @@ class FitResult:
     z_c: float
     theta_star: float
     friction_arm: float  # m (0 and fixed when the fit has no friction term)
+    inertia: float  # kg m^2 about the pivot (0 and fixed without the inertia term)
     cov: np.ndarray  # (2, 2) covariance of (m, z_c)
     n: int
     n_eff: float
@@ -76,11 +79,27 @@ class FitResult:
         return float(np.arctan2(self.d, hi)), float(np.arctan2(self.d, max(lo, 1e-9)))
 
 
-def _design(theta: np.ndarray, f_t: np.ndarray, with_friction: bool) -> np.ndarray:
-    cols = [np.cos(theta), -np.sin(theta)]
+# Extra linear terms of the model and their bounds: finger friction's lever (m), and the
+# object's inertia about the pivot (kg m^2), for pushes whose speed changes (the MPC brakes
+# where the torque is smallest, so I theta'' is a few per cent of it there).
+_FRICTION_BOUNDS = (-0.1, 0.1)
+_INERTIA_BOUNDS = (0.0, 10.0)
+
+
+def _extras(data: FitData, with_friction: bool) -> tuple[list[np.ndarray], list[tuple]]:
+    cols, bounds = [], []
     if with_friction:
-        cols.append(f_t)
-    return np.column_stack(cols)
+        cols.append(data.f_t)
+        bounds.append(_FRICTION_BOUNDS)
+    if data.theta_ddot is not None:
+        cols.append(data.theta_ddot)
+        bounds.append(_INERTIA_BOUNDS)
+    return cols, bounds
+
+
+def _design(data: FitData, with_friction: bool) -> np.ndarray:
+    extras, _ = _extras(data, with_friction)
+    return np.column_stack([np.cos(data.theta), -np.sin(data.theta), *extras])
 
 
 def autocorrelation_time(resid: np.ndarray, max_lag: int = 50) -> float:
@@ -105,6 +124,8 @@ class _Problem:
 
     data: FitData
     with_friction: bool
+    extras: list[np.ndarray]  # extra linear columns over the inliers (friction, inertia)
+    extra_bounds: list[tuple]
     x0: np.ndarray
     inliers: np.ndarray
     cols: slice  # its parameters' columns in the stacked vector
@@ -112,11 +133,11 @@ class _Problem:
 
 
 def _warm_start(data: FitData, d: float, g: float, with_friction: bool):
-    """Linear least squares on (m g d, m g z_c[, r]); MAD outlier rejection; refit."""
-    n_par = 3 if with_friction else 2
+    """Linear least squares on (m g d, m g z_c, extras); MAD outlier rejection; refit."""
+    A = _design(data, with_friction)
+    n_par = A.shape[1]
     if len(data.tau) < n_par + 5:
         raise ValueError(f"only {len(data.tau)} samples to fit")
-    A = _design(data.theta, data.f_t, with_friction)
     coef, *_ = np.linalg.lstsq(A, data.tau, rcond=None)
     resid = data.tau - A @ coef
     scale = max(robust_sd(resid), 1e-9 * max(1e-9, float(np.abs(data.tau).max())))
@@ -126,8 +147,12 @@ def _warm_start(data: FitData, d: float, g: float, with_friction: bool):
     coef, *_ = np.linalg.lstsq(A[inliers], data.tau[inliers], rcond=None)
     m0 = max(float(coef[0]) / (g * d), 1e-4)
     zc0 = float(np.clip(float(coef[1]) / (m0 * g), 1e-4, 5.0))
-    x0 = [m0, zc0] + ([float(np.clip(coef[2], -0.09, 0.09))] if with_friction else [])
-    return np.array(x0), inliers, scale
+    _, bounds = _extras(data, with_friction)
+    extra0 = [
+        float(np.clip(c, lo + 1e-9, hi - 1e-9))
+        for c, (lo, hi) in zip(coef[2:], bounds, strict=True)
+    ]
+    return np.array([m0, zc0, *extra0]), inliers, scale
 
 
 def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list[FitResult]:
@@ -143,9 +168,17 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
     for data, with_friction in datasets:
         x0, inliers, scale = _warm_start(data, d, g, with_friction)
         n_par, n_res = len(x0), int(inliers.sum())
+        extras, bounds = _extras(data, with_friction)
         problems.append(
             _Problem(
-                data, with_friction, x0, inliers, slice(col, col + n_par), slice(row, row + n_res)
+                data,
+                with_friction,
+                [e[inliers] for e in extras],
+                bounds,
+                x0,
+                inliers,
+                slice(col, col + n_par),
+                slice(row, row + n_res),
             )
         )
         scales.append(scale)
@@ -155,7 +188,6 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
             np.cos(p.data.theta[p.inliers]),
             np.sin(p.data.theta[p.inliers]),
             p.data.tau[p.inliers],
-            p.data.f_t[p.inliers],
         )
         for p in problems
     ]
@@ -164,28 +196,28 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
 
     def residuals(x):
         out = np.empty(row)
-        for p, (c, s, tau, ft), w in zip(problems, arrays, weights, strict=True):
+        for p, (c, s, tau), w in zip(problems, arrays, weights, strict=True):
             xp = x[p.cols]
             r = xp[0] * g * (d * c - xp[1] * s) - tau
-            if p.with_friction:
-                r = r + xp[2] * ft
+            for k, e in enumerate(p.extras):
+                r = r + xp[2 + k] * e
             out[p.rows] = w * r
         return out
 
     def jacobian(x):
         J = np.zeros((row, col))
-        for p, (c, s, _, ft), w in zip(problems, arrays, weights, strict=True):
+        for p, (c, s, _), w in zip(problems, arrays, weights, strict=True):
             xp = x[p.cols]
             J[p.rows, p.cols.start] = w * g * (d * c - xp[1] * s)
             J[p.rows, p.cols.start + 1] = -w * xp[0] * g * s
-            if p.with_friction:
-                J[p.rows, p.cols.start + 2] = w * ft
+            for k, e in enumerate(p.extras):
+                J[p.rows, p.cols.start + 2 + k] = w * e
         return J
 
     lower, upper = [], []
     for p in problems:
-        lower += [1e-5, 1e-5] + ([-0.1] if p.with_friction else [])
-        upper += [1e4, 10.0] + ([0.1] if p.with_friction else [])
+        lower += [1e-5, 1e-5] + [lo for lo, _ in p.extra_bounds]
+        upper += [1e4, 10.0] + [hi for _, hi in p.extra_bounds]
     x0 = np.concatenate([p.x0 for p in problems])
     sol = least_squares(
         residuals,
@@ -220,6 +252,7 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
                 z_c=float(x[1]),
                 theta_star=float(np.arctan2(d, x[1])),
                 friction_arm=float(x[2]) if p.with_friction else 0.0,
+                inertia=float(x[-1]) if p.data.theta_ddot is not None else 0.0,
                 cov=cov[:2, :2],
                 n=n,
                 n_eff=n / tau_int,
