@@ -30,16 +30,18 @@ def main() -> None:
     for _ in range(5):
         est = estimate(trial)
     assert est.ok, est.reason
-    times = []
+    wall, cpu = [], []
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         estimate(trial)
-        times.append((time.perf_counter() - t0) * 1e3)
-    times = np.array(times)
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
+    wall, cpu = np.array(wall), np.array(cpu)
     print(
         f"full estimate of a {trial.t[-1] - trial.t[0]:.1f} s, {len(trial)}-sample trial: "
-        f"median {np.median(times):.2f} ms, p90 {np.quantile(times, 0.9):.2f} ms "
-        f"({args.repeat} runs, {os.cpu_count()} cores, one thread)"
+        f"median {np.median(wall):.2f} ms wall (p90 {np.quantile(wall, 0.9):.2f} ms), "
+        f"{np.median(cpu):.2f} ms CPU ({args.repeat} runs, {os.cpu_count()} cores, one "
+        f"thread; load average {os.getloadavg()[0]:.1f})"
     )
 
 

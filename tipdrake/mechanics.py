@@ -66,10 +66,19 @@ class PivotGeometry:
         return (np.asarray(p_W) - self.pivot_point) @ self.R_WO
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (..., 3) arrays. np.cross spends most of its time moving
+    axes around; on the estimator's hot path that was a tenth of the whole fit."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
 def pivot_torque(geometry: PivotGeometry, p_W: np.ndarray, F_W: np.ndarray) -> np.ndarray:
     """axis . ((p - p_O) x F): the torque about the pivot axis of forces F applied at p."""
     r = np.asarray(p_W) - geometry.pivot_point
-    return np.cross(r, np.asarray(F_W)) @ geometry.axis
+    return cross(r, F_W) @ geometry.axis
 
 
 def restoring_torque(theta: np.ndarray, mass: float, z_c: float, d: float, g: float):
@@ -104,7 +113,7 @@ def rotate_about_axis(v: np.ndarray, axis: np.ndarray, theta: np.ndarray) -> np.
     k = np.asarray(axis, dtype=float)
     return (
         v * np.cos(theta)
-        + np.cross(k, v) * np.sin(theta)
+        + cross(k, v) * np.sin(theta)
         + np.outer(1 - np.cos(theta[:, 0]), k) * (k @ v)
     )
 
