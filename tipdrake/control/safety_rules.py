@@ -18,10 +18,10 @@ safe blind: it moves away from the object).
   face tipping about a fixed pivot, the ball centre at (x, z) in the pivot frame {O} keeps
   z sin(theta) - x cos(theta) constant (the face's distance from the pivot plus the ball
   radius). Its drop below the value at first contact (once the contact has lasted
-  CONTACT_SETTLE_S) is how far the ball went into the face,
-  i.e. how far the object slid away (or the contact moved) instead of tipping; it is
-  converted to distance along the push. To first order this is advance - z delta_theta; the
-  exact form also stays right at large tilt and when the finger's height changes. Tag noise
+  CONTACT_SETTLE_S) is how far the ball went into the face, i.e. how far the object slid
+  away (or the contact moved) instead of tipping; it is converted to distance along the push.
+  To first order this is advance - z delta_theta; the exact form also stays right at large
+  tilt and when the finger's height changes. Tag noise
   (0.2-0.9 deg per frame is 1-4 mm at a 0.28 m push height) is of the size of the limit, so
   the measure is low-pass filtered (config.slip_filter_s) and updated on fresh tilt samples
   only; the tilt at contact is the mean rest tilt before contact.
@@ -51,8 +51,8 @@ from tipdrake.mechanics import PivotGeometry
 PUSH_PHASE = 2  # PushRetractController's `phase` output while pushing
 RETRACT_PHASE = 3  # ... while retracting on the estimator's trigger
 # A contact counts for the slip rule once it has lasted this long: the arm's start-up jerk
-# shows in the tared wrench as a few-ms spike that a force-threshold contact flag may
-# take for a touch while the finger is still centimetres away (seen in the station).
+# shows in the tared wrench as a spike (4.9 N for ~6 ms in a scripted station push) that a
+# force-threshold contact flag may take for a touch while the finger is still 10 mm away.
 CONTACT_SETTLE_S = 0.05
 
 
