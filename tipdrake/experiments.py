@@ -319,8 +319,8 @@ def _add_tag_tilt(builder, station, scenario: Scenario, setup):
 
     It ticks one millisecond (a plant step) after each camera frame: ticking together,
     Drake's simultaneous updates would hand it the previous frame, 1/rate_hz of lag that
-    TruthTilt does not have and that changes the trial (measured: the box's mass estimate
-    moved 0.6 % at eta 0.5, against 0.1 % with the offset).
+    TruthTilt does not have and that changes the trial (measured on the box at eta 0.5: the
+    estimates 0.5 % from the truth-tilt trial's with the lag, 0.1 % with the offset).
     """
     from tipdrake.objects import TAG_ID, TAG_SIZE
     from tipdrake.station import CameraPoseOf

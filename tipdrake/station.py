@@ -43,6 +43,7 @@ from pydrake.geometry import (
     RenderEngineVtkParams,
     Role,
     RoleAssign,
+    SceneGraph,
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
@@ -453,14 +454,52 @@ def _object_friction(scene_graph, geometry_ids) -> float:
     raise UsageError("the object's collision geometry has no friction (drake:mu_dynamic)")
 
 
-def _tag_target(scene_graph, plant, body, X_WB: RigidTransform, fallback: np.ndarray):
-    """World position of the object's `apriltag` visual, or fallback when it has none."""
+def _tag_position_in_object(sdf_path) -> np.ndarray | None:
+    """p_OT: where the object's `*apriltag` perception visual sits in its model frame O.
+
+    The object is parsed on its own (a few ms) so that the camera pose is a function of the
+    scenario alone: the trial's TagTilt needs the very X_WC the station renders from.
+    None when the model has no such visual.
+    """
+    plant = MultibodyPlant(0.0)
+    scene_graph = SceneGraph()
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    (instance,) = _make_parser(plant).AddModels(str(sdf_path))
+    (body_index,) = plant.GetBodyIndices(instance)
+    body = plant.get_body(body_index)
+    X_OB = plant.GetDefaultFloatingBaseBodyPose(body)
     inspector = scene_graph.model_inspector()
-    frame_id = plant.GetBodyFrameIdOrThrow(body.index())
+    frame_id = plant.GetBodyFrameIdOrThrow(body_index)
     for geometry_id in inspector.GetGeometries(frame_id, Role.kPerception):
         if inspector.GetName(geometry_id).endswith("apriltag"):
-            return X_WB.multiply(inspector.GetPoseInFrame(geometry_id).translation())
-    return fallback
+            return X_OB.multiply(inspector.GetPoseInFrame(geometry_id).translation())
+    return None
+
+
+def _resting_object_pose(scenario: Scenario, geometry) -> RigidTransform:
+    """X_WO at t = 0: the resolved planar pose, lowest collision point START_CLEARANCE above
+    the table top."""
+    X_WO = _pose_transform(scenario.object_pose)
+    z = scenario.table_top_z - resting_offset_z(geometry) + START_CLEARANCE
+    X_WO.set_translation([X_WO.translation()[0], X_WO.translation()[1], z])
+    return X_WO
+
+
+def CameraPoseOf(scenario: Scenario) -> RigidTransform:
+    """X_WC of camera0 as MakeStation places it: scenario.camera.X_WC when given, otherwise
+    DefaultCameraPose aimed at the object's tag (its CoM when it has no `*apriltag` visual).
+
+    Whoever interprets camera0's images (TagTilt's pivot axis in the camera frame) must use
+    this same pose, so it is computed here once, from the scenario alone.
+    """
+    if scenario.camera.X_WC is not None:
+        return scenario.camera.X_WC.GetDeterministicValue()
+    scenario = _with_object_pose(scenario)
+    _, sdf_path, _ = resolve_object(scenario.object)
+    geometry = load_object_geometry(sdf_path)
+    p_OT = _tag_position_in_object(sdf_path)
+    X_WO = _resting_object_pose(scenario, geometry)
+    return DefaultCameraPose(scenario, X_WO.multiply(geometry.p_OCm if p_OT is None else p_OT))
 
 
 def _add_camera(builder, scene_graph, X_WC: RigidTransform, camera: CameraConfig):
@@ -518,9 +557,7 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     (object_body_index,) = plant.GetBodyIndices(obj)
     object_body = plant.get_body(object_body_index)
     X_OB = plant.GetDefaultFloatingBaseBodyPose(object_body)
-    X_WO = _pose_transform(scenario.object_pose)
-    z = scenario.table_top_z - resting_offset_z(geometry) + START_CLEARANCE
-    X_WO.set_translation([X_WO.translation()[0], X_WO.translation()[1], z])
+    X_WO = _resting_object_pose(scenario, geometry)
     plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO @ X_OB)
 
     object_geometries = plant.GetCollisionGeometriesForBody(object_body)
@@ -569,15 +606,7 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
 
     if scenario.camera.enabled:
-        X_WC = scenario.camera.X_WC
-        if X_WC is not None:
-            X_WC = X_WC.GetDeterministicValue()
-        else:
-            p_WCm = X_WO.multiply(geometry.p_OCm)
-            X_WC = DefaultCameraPose(
-                scenario, _tag_target(scene_graph, plant, object_body, X_WO @ X_OB, p_WCm)
-            )
-        _add_camera(builder, scene_graph, X_WC, scenario.camera)
+        _add_camera(builder, scene_graph, CameraPoseOf(scenario), scenario.camera)
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat).set_name("meshcat_visualizer")
     diagram = builder.Build()

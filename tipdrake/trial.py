@@ -255,7 +255,10 @@ def read_trial(path: str | os.PathLike) -> Trial:
 
         fresh = tag_visible if tag_visible is not None else np.ones(len(t), bool)
         theta = np.full(len(t), np.nan)
-        theta[fresh] = theta_about_axis(quat[fresh], meta.pivot_axis)
+        try:
+            theta[fresh] = theta_about_axis(quat[fresh], meta.pivot_axis)
+        except ValueError as e:
+            raise TrialFormatError(f"{where}: columns qw..qz: {e}") from None
     if tag_visible is not None:
         theta[~tag_visible] = np.nan
 

@@ -18,7 +18,7 @@ from tipdrake.trial import TrialMeta
 
 class OnlineTipEstimator(LeafSystem):
     """Per-sample update at the F/T rate; a full fit every `fit_period_s` once the retract
-    has begun. Ports: see /docs (DESIGN.md, closed loop)."""
+    has begun. Ports: docs/contracts.md (experiment systems)."""
 
     def __init__(
         self,

@@ -58,6 +58,12 @@ class TagTilt(LeafSystem):
     camera's pose (axis_W and X_WC). The rest pose (theta = 0) is the average of the first
     `rest_frames` good detections, so the object must be at rest when the camera starts,
     unless `rest_R_CT` gives it.
+
+    frame_offset_s: when TagTilt ticks after the camera's sample instants. With 0 both tick
+    together, and since Drake's simultaneous updates all read the state from before the
+    instant, TagTilt processes the frame taken one period earlier (a full period of lag that
+    is an artefact of event ordering, not of any camera). A small positive offset (shorter
+    than the period) makes it read the frame of the same tick, at that offset's latency.
     """
 
     def __init__(
@@ -75,12 +81,15 @@ class TagTilt(LeafSystem):
         max_rate: float = 1.0,
         camera: str = "camera0",
         quad_decimate: float = 2.0,
+        frame_offset_s: float = 0.0,
     ):
         super().__init__()
         if (axis_C is None) == (axis_W is None) or (axis_W is not None and X_WC is None):
             raise ValueError("give the pivot axis as axis_C, or as axis_W together with X_WC")
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+        if not 0.0 <= frame_offset_s < 1.0 / rate_hz:
+            raise ValueError(f"frame_offset_s must be in [0, 1/rate_hz), got {frame_offset_s}")
         if axis_C is None:
             axis_C = axis_in_camera(axis_W, X_WC.rotation().matrix())
         self._tag_id = int(tag_id)
@@ -97,7 +106,7 @@ class TagTilt(LeafSystem):
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(TagTiltState(initial_tracker_state(self._config)))
         )
-        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._on_frame)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, frame_offset_s, self._on_frame)
         state_ticket = {self.abstract_state_ticket(self._state_index)}
         self.DeclareVectorOutputPort("theta", BasicVector(1), self._calc_theta, state_ticket)
         self.DeclareVectorOutputPort(
