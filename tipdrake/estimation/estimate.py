@@ -280,7 +280,7 @@ def _standoff_at_touch(
     if ramp.sum() < 5 or np.ptp(x[ramp]) <= 0:
         return None
     A = np.column_stack([np.ones(ramp.sum()), x[ramp]])
-    coef, res, *_ = np.linalg.lstsq(A, n[ramp], rcond=None)
+    coef, *_ = np.linalg.lstsq(A, n[ramp], rcond=None)
     if coef[1] <= 0:
         return None
     x0 = -coef[0] / coef[1]

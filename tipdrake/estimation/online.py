@@ -159,11 +159,6 @@ class OnlineEstimator:
         else:
             self._below_since = math.nan
 
-    def trigger(self, t: float) -> None:
-        """Retract now, for a reason outside the estimator (safety, operator)."""
-        if not self.retract:
-            self.retract, self.retract_time = True, t
-
     # -- derived quantities ---------------------------------------------------------------
     @property
     def f_safe(self) -> float:

@@ -90,7 +90,6 @@ class Segmentation:
     baseline: np.ndarray  # (N, 3) force bias + drift removed from the data
     baseline_se: np.ndarray  # (3,) standard error of that baseline in contact, N
     baseline_from: str  # "before+after", "before", "after" or "none"
-    rest: np.ndarray  # (N,) bool: at rest out of contact (for zeroing the tilt)
 
 
 def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarray) -> Segmentation:
@@ -137,7 +136,6 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
         raise ValueError("the fingertip did not travel while in contact")
     push_peak = int(push_near[np.argmax(mag[push_near])])
     retract_peak = int(retract_near[np.argmax(mag[retract_near])])
-    rest = free.copy()
     return Segmentation(
         contact=contact,
         reversal=reversal,
@@ -146,7 +144,6 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
         baseline=baseline,
         baseline_se=se,
         baseline_from=source,
-        rest=rest,
     )
 
 
