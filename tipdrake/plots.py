@@ -22,7 +22,7 @@ from tipdrake.mechanics import restoring_torque  # noqa: E402
 PHASE_COLORS = {"push": "tab:red", "retract": "tab:blue", "combined": "black", "truth": "tab:green"}
 
 
-def _save(fig, path: str | os.PathLike) -> Path:
+def save_figure(fig, path: str | os.PathLike) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
@@ -48,7 +48,7 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
         ax.text(0.5, 0.5, f"refused: {est.reason}", ha="center", va="center", wrap=True)
         ax.set_axis_off()
         ax_t.set_axis_off()
-        return _save(fig, path)
+        return save_figure(fig, path)
     theta_deg = np.rad2deg(s["theta"])
     for name in ("push", "retract"):
         a, b = s[name]
@@ -117,4 +117,4 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
     ax_t.set_title("force and tilt (shaded: fitted push / retract)")
     ax_t.grid(alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
