@@ -30,6 +30,7 @@ from tipdrake.trial import Trial
 MIN_FIT_SAMPLES = 15
 MIN_TILT = np.deg2rad(0.5)
 MIN_FORCE_DROP = 0.10  # the force must fall at least 10 % below its peak: tipping happened
+WINDOW_TRIM = 0.15  # fraction of each phase's ends left out by the window-sensitivity fit
 
 
 @dataclass
@@ -228,12 +229,15 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
                 f"too few samples in the tipping part of the {name} ({len(sel)} at "
                 f"{rate:.0f} Hz; need {MIN_FIT_SAMPLES})"
             )
+    both = np.concatenate([push_sel, retract_sel])
+    trimmed = np.concatenate([_trim(push_sel, WINDOW_TRIM), _trim(retract_sel, WINDOW_TRIM)])
     try:
-        out.push, out.retract, out.combined = fit_models(
+        out.push, out.retract, out.combined, check = fit_models(
             [
                 (data.subset(push_sel), False),
                 (data.subset(retract_sel), False),
-                (data.subset(np.concatenate([push_sel, retract_sel])), True),
+                (data.subset(both), True),
+                (data.subset(trimmed), True),
             ],
             d,
             g,
@@ -241,6 +245,12 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     except (ValueError, np.linalg.LinAlgError) as e:
         raise Refused(f"fit failed: {e}") from None
     c = out.combined
+    # Model error the noise model does not know (contact dynamics, compliance, a pivot that
+    # is not quite an edge) shows as estimates that depend on which part of the tipping is
+    # fitted: the shift when the ends of each phase (onset, reversal) are left out is
+    # added to the interval as one more standard error.
+    shift = np.array([check.mass - c.mass, check.z_c - c.z_c])
+    c.cov = c.cov + np.outer(shift, shift)
     if c.z_c <= 1.01e-5 or c.mass <= 1.01e-5:
         raise Refused("fit ran into its bounds (non-physical mass or CoM height)")
 
@@ -303,6 +313,11 @@ def _model_slope(theta: np.ndarray, tau: np.ndarray, seg: Segmentation) -> np.nd
     A = np.column_stack([np.cos(theta[sel]), -np.sin(theta[sel])])
     (a, b), *_ = np.linalg.lstsq(A, tau[sel], rcond=None)
     return -(a * np.sin(theta) + b * np.cos(theta))
+
+
+def _trim(idx: np.ndarray, fraction: float) -> np.ndarray:
+    k = int(len(idx) * fraction)
+    return idx[k : len(idx) - k]
 
 
 def _in(rng: tuple[int, int], n: int) -> np.ndarray:
