@@ -202,33 +202,24 @@ def onset_verdict(
     f_tip = tip_onset_force(mass, d, push_height, face_offset, mu_finger, g)
     f_slide = slide_onset_force(mass, mu_table, mu_finger, g)
     h_min = min_push_height(d, face_offset, mu_table, mu_finger, margin)
+
+    def refuse(mode: str, reason: str) -> OnsetVerdict:
+        return OnsetVerdict(False, mode, f_tip, f_slide, h_min, reason)
+
     if not np.isfinite(f_tip):
-        return OnsetVerdict(
-            False,
+        return refuse(
             "impossible",
-            f_tip,
-            f_slide,
-            h_min,
             f"push height {push_height:.3f} m is too low to tip against finger friction "
             f"(needs > {mu_finger * face_offset:.3f} m)",
         )
     if f_tip * margin >= f_slide:
-        return OnsetVerdict(
-            False,
+        return refuse(
             "slide",
-            f_tip,
-            f_slide,
-            h_min,
             f"object would slide before tipping (F_tip {f_tip:.2f} N x {margin} >= F_slide "
             f"{f_slide:.2f} N); push higher than {h_min:.3f} m above the pivot",
         )
     if f_tip > force_limit:
-        return OnsetVerdict(
-            False,
-            "impossible",
-            f_tip,
-            f_slide,
-            h_min,
-            f"tipping needs {f_tip:.2f} N, above the force limit {force_limit:.2f} N",
+        return refuse(
+            "impossible", f"tipping needs {f_tip:.2f} N, above the force limit {force_limit:.2f} N"
         )
     return OnsetVerdict(True, "tip", f_tip, f_slide, h_min, "tips before sliding")
