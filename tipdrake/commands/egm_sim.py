@@ -5,8 +5,11 @@ EgmRobot to --host:--port every 4 ms like the IRB120 controller, follows the rep
 joint model, and injects the faults asked for. The joint model is ABB's first-order
 joint-mode law (--plant first-order, the default: starts instantly, no physics), or the Drake
 simulation station of --scenario (--plant drake: the arm, the tool and the object are
-simulated, and the Net F/T emulator streams the simulated sensor's raw reading). It prints a
-status line every --status-every seconds until Ctrl-C (or --duration).
+simulated, and the Net F/T emulator streams the simulated sensor's raw reading). With
+--plant drake, --tilt-port also streams the object's tilt about its pivot axis (with the
+DESIGN.md tag noise) to the PC in the tipdrake-tilt/1 format (tipdrake.hardware.udp_tilt),
+standing in for the vision process. It prints a status line every --status-every seconds
+until Ctrl-C (or --duration).
 """
 
 import argparse
@@ -53,12 +56,26 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--netft-port", type=int, default=None, help="also emulate a Net F/T here")
     p.add_argument("--netft-rate", type=float, default=500.0, help="Net F/T rate, Hz")
+    p.add_argument(
+        "--tilt-port",
+        type=int,
+        default=None,
+        help="with --plant drake: send the object's tilt to --host at this UDP port",
+    )
+    p.add_argument(
+        "--time-scale",
+        type=float,
+        default=1.0,
+        help="with --plant drake: plant seconds per wall second, in (0, 1] (a busy machine's "
+        "loopback test: 0.5, and the same time_scale in the hardware scenario)",
+    )
     p.add_argument("--duration", type=float, default=None, help="exit after S seconds")
     p.add_argument("--status-every", type=float, default=1.0, help="status line period, s")
     p.set_defaults(handler=_run)
 
 
 _DEFAULT_Q0_DEG = "0,0,0,0,30,0"
+REFERENCE_FILTER_S = 0.02  # the Drake rig's stand-in for the controller's EGM \LpFilter
 
 
 def _probability(args: argparse.Namespace, name: str) -> float:
@@ -108,14 +125,24 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError("--cycle-ms, --status-every and --netft-rate must be > 0")
     if args.scenario is not None and args.plant != "drake":
         raise UsageError("--scenario needs --plant drake")
+    if not 0.0 < args.time_scale <= 1.0:
+        raise UsageError(f"--time-scale must be in (0, 1], got {args.time_scale}")
+    if args.time_scale != 1.0 and args.plant != "drake":
+        raise UsageError("--time-scale needs --plant drake")
+    if args.tilt_port is not None and args.plant != "drake":
+        raise UsageError("--tilt-port needs --plant drake (the tilt is the simulated object's)")
     port = _port(args.port, "--port")
+    tilt_port = None if args.tilt_port is None else _port(args.tilt_port, "--tilt-port")
     netft_port = None if args.netft_port is None else _port(args.netft_port, "--netft-port")
     q0 = None if args.q0 is None else np.radians(_parse_q0_deg(args.q0))
     with contextlib.ExitStack() as cleanup:  # unwinds: Net F/T, robot, then the rig
-        rig = None
+        rig = tilt = None
         if args.plant == "drake":
-            rig = cleanup.enter_context(_make_rig(args.scenario, q0))
+            rig = cleanup.enter_context(_make_rig(args.scenario, q0, args.time_scale))
             q0 = rig.position()
+            if tilt_port is not None:
+                tilt = _start_tilt_stream(rig, args.host, tilt_port, args.seed + 1)
+                cleanup.callback(tilt[0].close)  # after the robot stops: no more steps
         elif q0 is None:
             q0 = np.radians(_parse_q0_deg(_DEFAULT_Q0_DEG))
         config = EgmEmulatorConfig(
@@ -150,15 +177,26 @@ def _run(args: argparse.Namespace) -> int:
         if netft is not None:
             host, bound_port = netft.local_address
             print(f"egm-sim: Net F/T RDT server on {host}:{bound_port}", flush=True)
+        if tilt is not None:
+            print(f"egm-sim: tilt -> {args.host}:{tilt_port} (tipdrake-tilt/1)", flush=True)
         t0 = time.monotonic()
         end = float("inf") if args.duration is None else t0 + args.duration
         while time.monotonic() < end:
             time.sleep(max(0.0, min(args.status_every, end - time.monotonic())))
-            print(_status_line(time.monotonic() - t0, emulator, netft, rig), flush=True)
+            print(_status_line(time.monotonic() - t0, emulator, netft, rig, tilt), flush=True)
     return 0
 
 
-def _make_rig(scenario_file: str | None, q0_rad):
+def _start_tilt_stream(rig, host: str, port: int, seed: int):
+    """A UdpTiltSender fed by a RigTiltStream on the rig's steps; returns both."""
+    from tipdrake.hardware.sim_rig import RigTiltStream
+    from tipdrake.hardware.udp_tilt import UdpTiltSender
+
+    sender = UdpTiltSender(host, port)
+    return sender, RigTiltStream(rig, sender.send, seed=seed)
+
+
+def _make_rig(scenario_file: str | None, q0_rad, time_scale: float):
     """The Drake station of the scenario (default: the box), q0 overridden when given."""
     from tipdrake.hardware.sim_rig import SimulatedRig
     from tipdrake.objects import models_dir
@@ -170,10 +208,13 @@ def _make_rig(scenario_file: str | None, q0_rad):
     scenario = LoadScenario(str(path))
     if q0_rad is not None:
         scenario.q0 = [float(v) for v in q0_rad]
-    return SimulatedRig(scenario)
+    # Catch up after stalls and smooth the targets as a robot controller does (sim_rig.py).
+    return SimulatedRig(
+        scenario, realtime=True, reference_filter_s=REFERENCE_FILTER_S, time_scale=time_scale
+    )
 
 
-def _status_line(t: float, emulator, netft, rig) -> str:
+def _status_line(t: float, emulator, netft, rig, tilt) -> str:
     import numpy as np
 
     s = emulator.stats
@@ -192,4 +233,6 @@ def _status_line(t: float, emulator, netft, rig) -> str:
         )
     if netft is not None:
         line += f"  netft {'streaming' if netft.streaming else 'idle'} {netft.records_sent} rec"
+    if tilt is not None:
+        line += f"  tilt {tilt[1].frames} frames ({tilt[1].dropped} dropped)"
     return line

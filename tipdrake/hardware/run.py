@@ -1,0 +1,590 @@
+"""One push-retract trial on the real arm: `tipdrake run --scenario hardware.yaml`.
+
+The diagram is the simulation's (experiments.AddExperimentSystems: kinematics, online
+estimator, push-retract controller, safety monitor, differential IK) on top of the hardware
+station (EGM + Net F/T, tipdrake.hardware.station) and a tilt source: the tilt stream of a
+separate vision or motion-capture process (UdpTiltSource) or a camera on this PC
+(CameraSource + TagTilt). It runs in real time.
+
+Why the run is shaped like this:
+- Nothing moves before a check of every address and state (`check_ready`): the robot is
+  streaming, its motors are on, MCI and RAPID run, no EGM fault; the Net F/T record is fresh
+  and healthy; the tilt is fresh and the tag visible; the measured joints are within
+  q0_tolerance of the scenario's q0. Until the first AdvanceTo the session only answers the
+  robot with its own feedback position, so a refused check has commanded no motion. The first
+  failed check is the one-line reason.
+- The integrator of differential IK and the command filters start from the MEASURED joints,
+  not from q0, so the first command is where the arm is (the controller's start pose is
+  q0's, within the tolerance, and is reached during the controller's still settle phase).
+- Every fault ends the run stopped and reported: an EGM fault ends the simulation (the
+  session then holds the robot at its feedback); a Net F/T stream that stays stale, or a
+  tilt that is not fresh when the approach begins, is stopped by a watchdog (a Simulator
+  monitor) unless the controller is already retracting, which is safe blind; the safety
+  monitor's own rules abort into a retract as in simulation; any exception stops the
+  simulation. In every case the station is shut down in a `finally` (Net F/T stream stopped,
+  EGM port closed: the robot times out and RAPID runs EGMStop).
+- The log and the estimate are collected as in simulation, but without ground truth: the
+  sidecar carries a truth only when the scenario states one (`truth:`), and the maximum
+  tilt reported is the measured one.
+"""
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.schema import Transform
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.systems.analysis import Simulator, SimulatorStatus
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
+
+from tipdrake.control.push_logic import Phase
+from tipdrake.control.safety_rules import SafetyConfig
+from tipdrake.errors import UsageError
+from tipdrake.estimation.estimate import Estimate, estimate
+from tipdrake.experiments import AddExperimentSystems, TrialConfig, check_feasibility
+from tipdrake.hardware.egm_session import EgmTimeoutError
+from tipdrake.hardware.netft_driver import NetFtTimeoutError
+from tipdrake.hardware.station import (
+    EGM_SYSTEM_NAME,
+    NETFT_SYSTEM_NAME,
+    HardwareStationConfig,
+    MakeHardwareStation,
+    ShutdownHardwareStation,
+)
+from tipdrake.hardware.udp_tilt import UdpTiltConfig, UdpTiltReceiver, UdpTiltSource
+from tipdrake.objects import TAG_ID, TAG_SIZE
+from tipdrake.station import GetTippingSetup, ResolveScenario, Scenario
+from tipdrake.trial import Trial, TrialMeta
+
+# No `from __future__ import annotations`: pydrake's yaml loader reads these dataclasses'
+# annotations as real types.
+
+
+@dataclass
+class CameraTiltConfig:
+    """A camera on this PC: CameraSource (OpenCV) + TagTilt. X_WC is required: the pivot
+    axis must be expressed in the camera frame, and only the rig's calibration knows it."""
+
+    source: str = "0"  # device index (digits), stream URL or video file
+    calibration: str = ""  # camera yaml (tipdrake calibrate-camera)
+    X_WC: Transform | None = None
+    rate_hz: float = 30.0
+    tag_id: int = TAG_ID
+    tag_size: float = TAG_SIZE  # m, the black square's edge
+
+
+@dataclass
+class KnownTruth:
+    """Reference values measured some other way (a scale, a balance test), for rel_error."""
+
+    mass: float = 0.0  # kg
+    z_c: float = 0.0  # m above the pivot line
+
+
+@dataclass
+class HardwareScenario:
+    """Everything `tipdrake run` needs; load with LoadHardwareScenario.
+
+    setup: the geometry as a simulation Scenario (robot base, object name or SDF and its
+    pose on the table, push yaw and height, q0, friction estimates). The object's pivot line
+    and planar CoM come from it (the method assumes the planar CoM is known); its SDF mass is
+    NOT taken as truth here. setup's plant, ft_sensor noise and camera are not used.
+    """
+
+    setup: Scenario = field(default_factory=Scenario)
+    hardware: HardwareStationConfig = field(default_factory=HardwareStationConfig)
+    tilt: UdpTiltConfig | CameraTiltConfig = field(default_factory=UdpTiltConfig)
+    eta: float = 0.1
+    controller: str = "mpc"  # or "constant"
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    q0_tolerance: float = math.radians(1.0)  # rad, per joint, measured vs setup.q0
+    ft_stale_s: float = 0.1  # s: a stale Net F/T stream this long stops the run
+    max_trial_s: float = 120.0  # s of diagram time
+    truth: KnownTruth | None = None
+    # Diagram seconds per wall second. 1 on the real arm (anything else is refused unless
+    # EGM is on loopback): a busy test machine runs `egm-sim --time-scale 0.5` and this 0.5.
+    time_scale: float = 1.0
+
+
+def LoadHardwareScenario(filename: str | None = None, data: str | None = None) -> HardwareScenario:
+    """A HardwareScenario from YAML (fields left out keep their defaults); UsageError on a
+    malformed file, naming it."""
+    try:
+        return yaml_load_typed(
+            schema=HardwareScenario, filename=filename, data=data, defaults=HardwareScenario()
+        )
+    except (RuntimeError, ValueError, TypeError) as e:
+        source = filename if filename is not None else "hardware scenario data"
+        raise UsageError(f"{source}: bad hardware scenario ({str(e).splitlines()[0]})") from None
+
+
+@dataclass
+class HardwareTrialDiagram:
+    diagram: Diagram
+    station: Diagram
+    tilt: object  # UdpTiltSource or TagTilt
+    estimator: object
+    controller: object
+    safety: object
+    meta: TrialMeta
+    scenario: Scenario  # resolved (q0 filled)
+    close_tilt: Callable[[], None]
+
+    @property
+    def session(self):
+        return self.station.GetSubsystemByName(EGM_SYSTEM_NAME).session
+
+    @property
+    def netft(self):
+        return self.station.GetSubsystemByName(NETFT_SYSTEM_NAME).driver
+
+
+def _trial_config(hw: HardwareScenario, scenario: Scenario) -> TrialConfig:
+    return TrialConfig(
+        scenario=scenario,
+        eta=hw.eta,
+        controller=hw.controller,
+        safety=hw.safety,
+        diffik_period_s=hw.hardware.egm_period_s,
+    )
+
+
+def _validate(hw: HardwareScenario) -> None:
+    if not 0.0 < hw.eta < 1.0:
+        raise UsageError(f"eta {hw.eta}: must be between 0 and 1 (exclusive)")
+    if hw.controller not in ("mpc", "constant"):
+        raise UsageError(f"controller {hw.controller!r}: use mpc or constant")
+    if not 0.0 < hw.time_scale <= 1.0:
+        raise UsageError(f"time_scale {hw.time_scale}: must be in (0, 1]")
+    if hw.time_scale != 1.0 and not hw.hardware.egm.address.startswith("127."):
+        raise UsageError("time_scale below 1 is for loopback dry runs only (EGM on 127.x)")
+    if isinstance(hw.tilt, CameraTiltConfig):
+        if hw.tilt.X_WC is None:
+            raise UsageError("tilt: a camera needs X_WC (the camera's pose in W)")
+        if not hw.tilt.calibration:
+            raise UsageError("tilt: a camera needs its calibration yaml")
+
+
+def BuildHardwareTrialDiagram(hw: HardwareScenario) -> HardwareTrialDiagram:
+    """The real-arm trial diagram. Building it opens the EGM and tilt ports (the session
+    starts answering the robot, holding it where it is); the caller owns the result and must
+    ShutdownHardwareStation(td.station) and td.close_tilt() (run_hardware does)."""
+    _validate(hw)
+    scenario = ResolveScenario(hw.setup)
+    scenario.ft_sensor = dataclasses.replace(
+        scenario.ft_sensor, rate_hz=1.0 / hw.hardware.ft_period_s
+    )
+    setup = GetTippingSetup(scenario)
+    meta = TrialMeta(
+        pivot_point=np.asarray(setup.pivot_point_W, dtype=float),
+        pivot_axis=np.asarray(setup.pivot_axis_W, dtype=float),
+        com_xy=np.asarray(setup.com_xy_W, dtype=float),
+        eta=hw.eta,
+        object=setup.name,
+        truth=None if hw.truth is None else {"mass": hw.truth.mass, "z_c": hw.truth.z_c},
+    )
+    builder = DiagramBuilder()
+    close_tilt, tilt = _make_tilt(builder, hw, setup)
+    try:
+        station = builder.AddNamedSystem("station", MakeHardwareStation(hw.hardware))
+    except BaseException:
+        close_tilt()
+        raise
+    try:
+        if isinstance(hw.tilt, CameraTiltConfig):
+            builder.Connect(
+                builder.GetSubsystemByName("camera0").get_output_port(),
+                tilt.GetInputPort("camera0.rgb_image"),
+            )
+        config = _trial_config(hw, scenario)
+        est, ctrl, safety = AddExperimentSystems(
+            builder, station, tilt, scenario, setup, meta, config
+        )
+        diagram = builder.Build()
+    except BaseException:
+        ShutdownHardwareStation(station)
+        close_tilt()
+        raise
+    diagram.set_name("tipdrake_hardware_trial")
+    return HardwareTrialDiagram(
+        diagram, station, tilt, est, ctrl, safety, meta, scenario, close_tilt
+    )
+
+
+def _make_tilt(builder: DiagramBuilder, hw: HardwareScenario, setup):
+    """(close, tilt system) for the configured tilt source."""
+    if isinstance(hw.tilt, UdpTiltConfig):
+        receiver = UdpTiltReceiver(hw.tilt.address, hw.tilt.port)
+        tilt = builder.AddNamedSystem(
+            "tilt", UdpTiltSource(receiver, hw.tilt.period_s, hw.time_scale)
+        )
+        return receiver.close, tilt
+    from tipdrake.hardware.camera_source import CameraSource
+    from tipdrake.systems.tag_tilt import TagTilt
+
+    cam = hw.tilt
+    source = int(cam.source) if cam.source.isdigit() else cam.source
+    camera = builder.AddNamedSystem(
+        "camera0", CameraSource(source, cam.calibration, rate_hz=cam.rate_hz)
+    )
+    tilt = builder.AddNamedSystem(
+        "tilt",
+        TagTilt(
+            camera.intrinsics,
+            cam.tag_size,
+            tag_id=cam.tag_id,
+            axis_W=setup.pivot_axis_W,
+            X_WC=cam.X_WC.GetDeterministicValue(),
+            rate_hz=cam.rate_hz,
+            frame_offset_s=min(1e-3, 0.5 / cam.rate_hz),
+        ),
+    )
+    return camera.close, tilt
+
+
+# -- the pre-motion check ---------------------------------------------------------------------
+
+
+@dataclass
+class ReadyCheck:
+    """What the check saw; `reason` is "" when everything is ready."""
+
+    reason: str
+    egm: str  # e.g. "127.0.0.1:6510 <- robot 127.0.0.1:40000, motors ON, MCI RUNNING, ..."
+    netft: str
+    tilt: str
+    joints_error_deg: float  # largest |q_measured - q0| over the joints, deg (nan: unknown)
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def check_ready(td: HardwareTrialDiagram, hw: HardwareScenario) -> ReadyCheck:
+    """Check the addresses and states before any motion (after Simulator.Initialize, which
+    waited for the robot and started the Net F/T stream). Waits up to the tilt's
+    first_frame_timeout_s for a fresh tilt (UDP source); a camera's tilt is checked by the
+    watchdog when the approach begins (TagTilt only sees frames once the diagram runs)."""
+    reasons: list[str] = []
+    session = td.session
+    status = session.status()
+    feedback = session.feedback()
+    egm_where = f"{hw.hardware.egm.address}:{hw.hardware.egm.port}"
+    if feedback is None:
+        egm = f"{egm_where}: no robot message"
+        reasons.append(f"EGM: no message from the robot on {egm_where}")
+    else:
+        robot = status.robot_address
+        egm = (
+            f"{egm_where} <- robot {robot[0]}:{robot[1]}, motors {feedback.motor_state.name}, "
+            f"MCI {feedback.mci_state.name}, RAPID {feedback.rapid_state.name}, "
+            f"fault {status.fault.value}"
+        )
+        age = status.seconds_since_feedback
+        if status.fault.value != "none":
+            reasons.append(f"EGM fault {status.fault.value}: {status.fault_message}")
+        elif not feedback.egm_active:
+            reasons.append(
+                f"EGM not active: motors {feedback.motor_state.name}, MCI "
+                f"{feedback.mci_state.name}, RAPID {feedback.rapid_state.name}"
+            )
+        elif age is None or age > hw.hardware.egm.comm_timeout_s:
+            reasons.append(f"EGM: the robot stopped streaming ({age:.3f} s since its last message)")
+
+    netft_where = f"{hw.hardware.netft.address}:{hw.hardware.netft.port}"
+    reading = td.netft.latest()
+    if reading is None:
+        netft = f"{netft_where}: no record"
+        reasons.append(f"Net F/T at {netft_where}: no record")
+    else:
+        netft = f"{netft_where}: status 0x{td.netft.last_status:08x}"
+        if td.netft.is_stale():
+            reasons.append(
+                f"Net F/T at {netft_where} is stale or unhealthy "
+                f"(status 0x{td.netft.last_status:08x})"
+            )
+
+    tilt = _check_tilt(td, hw, reasons)
+
+    error_deg = math.nan
+    if feedback is not None:
+        error = np.abs(np.asarray(feedback.q) - np.asarray(td.scenario.q0))
+        error_deg = float(np.degrees(error.max()))
+        joint = int(np.argmax(error))
+        if error[joint] > hw.q0_tolerance:
+            reasons.append(
+                f"joint {joint + 1} is {np.degrees(error[joint]):.2f} deg from the scenario's q0 "
+                f"(limit {np.degrees(hw.q0_tolerance):.2f} deg): jog the arm to q0 first"
+            )
+    return ReadyCheck(reasons[0] if reasons else "", egm, netft, tilt, error_deg)
+
+
+def _check_tilt(td: HardwareTrialDiagram, hw: HardwareScenario, reasons: list[str]) -> str:
+    if not isinstance(hw.tilt, UdpTiltConfig):
+        return f"camera {hw.tilt.source}: checked when the approach begins"
+    cfg = hw.tilt
+    where = f"{cfg.address}:{cfg.port}"
+    receiver = td.tilt.receiver
+    deadline = time.monotonic() + cfg.first_frame_timeout_s
+    receiver.wait_for_frame(cfg.first_frame_timeout_s)
+    while True:  # a fresh visible frame, within the timeout
+        newest = receiver.newest()
+        age = receiver.frame_age()
+        if newest is not None and newest[0].visible and age <= cfg.fresh_s:
+            return f"{where}: theta {np.degrees(newest[0].theta):+.2f} deg, age {age * 1e3:.0f} ms"
+        if time.monotonic() >= deadline:
+            break
+        time.sleep(0.005)
+    if newest is None:
+        reasons.append(f"tilt: no frame on {where} within {cfg.first_frame_timeout_s:g} s")
+        return f"{where}: no frame"
+    if not newest[0].visible:
+        reasons.append(f"tilt on {where}: the tag is not visible")
+        return f"{where}: tag not visible"
+    reasons.append(f"tilt on {where} is stale ({age:.3f} s old, limit {cfg.fresh_s:g} s)")
+    return f"{where}: stale"
+
+
+# -- the run ----------------------------------------------------------------------------------
+
+
+@dataclass
+class HardwareRunResult:
+    status: str  # "ok" or "refused"
+    reason: str
+    dry_run: bool
+    check: ReadyCheck | None
+    online: Estimate | None = None
+    offline: Estimate | None = None
+    trial: Trial | None = None
+    cycle_s: float = 0.0
+    max_theta: float = 0.0  # rad, the largest MEASURED tilt
+    phase: str = ""
+    fault: str = ""  # the safety monitor's reason, "" if none
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+    link: dict = field(default_factory=dict)  # EGM / Net F/T / tilt counters at the end
+
+    def to_json(self) -> dict:
+        """DESIGN.md's output contract (offline refit) plus the run's own fields."""
+        out = self.offline.to_json() if self.offline is not None else {"status": self.status}
+        if self.status != "ok":
+            out["status"], out["reason"] = "refused", self.reason
+        out["dry_run"] = self.dry_run
+        if self.check is not None:
+            out["check"] = self.check.to_json()
+        if not self.dry_run and self.check is not None and not self.check.reason:
+            out.update({"cycle_s": self.cycle_s, "max_theta": self.max_theta, "phase": self.phase})
+            out.update({"real_time_s": self.sim_s, "wall_s": self.wall_s, "link": self.link})
+        if self.online is not None and self.online.ok:
+            c = self.online.combined
+            out["online"] = {"mass": c.mass, "z_c": c.z_c, "theta_star": c.theta_star}
+        if self.fault:
+            out["safety_fault"] = self.fault
+        return out
+
+
+class _Watchdog:
+    """Simulator monitor: ends the run on the hardware faults the controller cannot see
+    (a stale Net F/T stream out of the retract, no fresh tilt when the approach begins)
+    and on an EGM fault, keeping the first reason."""
+
+    def __init__(self, td: HardwareTrialDiagram, hw: HardwareScenario):
+        self._td = td
+        self._hw = hw
+        self._egm = td.station.GetOutputPort("irb120.egm_fault")
+        self._stale = td.station.GetOutputPort("ft_sensor.stale")
+        self._stale_since: float | None = None
+        self._approach_checked = False
+        self.reason = ""
+
+    def __call__(self, context) -> EventStatus:
+        if not self.reason:
+            self.reason = self._check(context)
+        if self.reason:
+            return EventStatus.ReachedTermination(self._td.diagram, self.reason)
+        return EventStatus.Succeeded()
+
+    def _check(self, context) -> str:
+        td, t = self._td, context.get_time()
+        station_context = td.station.GetMyContextFromRoot(context)
+        if self._egm.Eval(station_context)[0] != 0:
+            status = td.session.status()
+            return f"EGM fault {status.fault.value}: {status.fault_message}"
+        phase = td.controller.state(td.controller.GetMyContextFromRoot(context)).phase
+        retracting = phase in (Phase.RETRACT, Phase.ABORT_RETRACT, Phase.HOLD)
+        if self._stale.Eval(station_context)[0] > 0.5 and not retracting:
+            self._stale_since = t if self._stale_since is None else self._stale_since
+            if t - self._stale_since >= self._hw.ft_stale_s:
+                return f"Net F/T stream stale for {t - self._stale_since:.2f} s"
+        else:
+            self._stale_since = None
+        if phase == Phase.APPROACH and not self._approach_checked:
+            self._approach_checked = True
+            tilt_context = td.tilt.GetMyContextFromRoot(context)
+            visible = td.tilt.GetOutputPort("tag_visible").Eval(tilt_context)[0] > 0.5
+            age = td.tilt.GetOutputPort("theta_age").Eval(tilt_context)[0]
+            if not visible or age > self._hw.safety.stale_tilt_s:
+                return f"no fresh tilt when the approach began (visible {visible}, age {age:.2f} s)"
+        return ""
+
+
+def run_hardware(
+    hw: HardwareScenario,
+    *,
+    dry_run: bool = False,
+    progress: Callable[[float, str], None] | None = None,
+) -> HardwareRunResult:
+    """Check, then (unless dry_run) run one push-retract trial in real time and estimate.
+
+    Returns a refused result with a one-line reason for an infeasible object, a robot or
+    sensor that does not answer or is not ready, a fault during the run, or data that do not
+    fit. Bad configuration raises UsageError; a port already in use raises OSError.
+    """
+    verdict = check_feasibility(TrialConfig(scenario=hw.setup))
+    if not verdict.feasible:
+        return HardwareRunResult("refused", f"not attempted: {verdict.reason}", dry_run, None)
+    td = BuildHardwareTrialDiagram(hw)
+    try:
+        simulator = Simulator(td.diagram)
+        try:
+            simulator.Initialize()  # waits for the robot, starts the Net F/T stream
+        except (EgmTimeoutError, NetFtTimeoutError) as e:
+            return HardwareRunResult("refused", str(e), dry_run, None)
+        check = check_ready(td, hw)
+        if check.reason:
+            return HardwareRunResult("refused", check.reason, dry_run, check)
+        if dry_run:
+            return HardwareRunResult("ok", "", True, check)
+        return _run_trial(td, hw, simulator, check, progress)
+    finally:
+        ShutdownHardwareStation(td.station)
+        td.close_tilt()
+
+
+def _start_from(td: HardwareTrialDiagram, context, q: np.ndarray) -> None:
+    """DiffIK and the command filters start at the measured joints (no jump)."""
+    diffik = td.diagram.GetSubsystemByName("diffik")
+    diffik.SetPositions(diffik.GetMyMutableContextFromRoot(context), q)
+    for i in range(2):
+        filt = td.diagram.GetSubsystemByName(f"command_filter{i}")
+        filt.set_initial_output_value(filt.GetMyMutableContextFromRoot(context), q)
+
+
+def _run_trial(td, hw, simulator: Simulator, check: ReadyCheck, progress) -> HardwareRunResult:
+    context = simulator.get_mutable_context()
+    _start_from(td, context, np.asarray(td.session.feedback().q, dtype=float))
+    watchdog = _Watchdog(td, hw)
+    simulator.set_monitor(watchdog)
+    pacer = _RealTimePacer(hw.hardware.egm_period_s, hw.time_scale)
+    ctrl_context = td.controller.GetMyContextFromRoot(context)
+    t0 = context.get_time()
+    start = time.perf_counter()
+    stop_reason = ""
+    t = t0
+    next_progress = t0
+    try:
+        while t - t0 < hw.max_trial_s:
+            status = simulator.AdvanceTo(t + pacer.period)
+            t = context.get_time()
+            if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+                stop_reason = watchdog.reason or _egm_reason(td) or status.message()
+                break
+            st = td.controller.state(ctrl_context)
+            if td.controller.logic.done(st, t):
+                break
+            if progress is not None and t >= next_progress:
+                progress(t - t0, Phase(st.phase).name.lower())
+                next_progress += 0.5
+            pacer.wait()
+    except Exception as e:  # noqa: BLE001 - any failure must end stopped and reported
+        stop_reason = f"stopped by an error: {type(e).__name__}: {str(e).splitlines()[0]}"
+    wall = time.perf_counter() - start
+    return _collect(td, hw, context, check, stop_reason, t, wall)
+
+
+class _RealTimePacer:
+    """Keeps the diagram's clock on the wall clock, one EGM period at a time, WITHOUT
+    catching up. Drake's set_target_realtime_rate would, after a stall of this process (the
+    GIL, a busy machine), simulate the missed time as fast as it can: the targets of that
+    interval would reach the robot in one burst, a jerk the F/T shows as a spike large
+    enough to look like contact. Here a stall only delays the diagram's clock."""
+
+    def __init__(self, period: float, time_scale: float = 1.0):
+        self.period = period  # diagram seconds per AdvanceTo
+        self._wall_period = period / time_scale
+        self._next = time.perf_counter() + self._wall_period
+        self.stalls = 0  # periods that ended late
+
+    def wait(self) -> None:
+        now = time.perf_counter()
+        if now < self._next:
+            time.sleep(self._next - now)
+            self._next += self._wall_period
+        else:
+            self.stalls += 1
+            self._next = now + self._wall_period
+
+
+def _egm_reason(td: HardwareTrialDiagram) -> str:
+    status = td.session.status()
+    return "" if status.fault.value == "none" else f"EGM fault {status.fault.value}"
+
+
+def _collect(td, hw, context, check, stop_reason: str, t_end: float, wall: float):
+    est = td.estimator.estimator(td.estimator.GetMyContextFromRoot(context))
+    st = td.controller.state(td.controller.GetMyContextFromRoot(context))
+    fault = str(
+        td.safety.GetOutputPort("fault_reason").Eval(td.safety.GetMyContextFromRoot(context))
+    )
+    trial = est.trial()
+    online = est.full_fit() if est.n_samples > 100 else None
+    offline = estimate(trial) if len(trial) > 100 else None  # a run stopped at the start
+    theta = trial.theta[np.isfinite(trial.theta)]
+    done = td.controller.logic.done(st, t_end)
+    status, reason = "ok", ""
+    if stop_reason:
+        status, reason = "refused", stop_reason
+    elif fault:
+        status, reason = "refused", f"safety: {fault}"
+    elif st.phase == Phase.ABORT_RETRACT or (st.phase == Phase.HOLD and st.reason):
+        status, reason = "refused", st.reason
+    elif not done:
+        status, reason = "refused", f"the trial did not finish within {hw.max_trial_s:.0f} s"
+    elif offline is None or not offline.ok:
+        status, reason = "refused", "too few samples" if offline is None else offline.reason
+    cycle = float(st.t_home - st.t_contact) if np.isfinite(st.t_home - st.t_contact) else 0.0
+    return HardwareRunResult(
+        status=status,
+        reason=reason,
+        dry_run=False,
+        check=check,
+        online=online,
+        offline=offline,
+        trial=trial,
+        cycle_s=cycle,
+        max_theta=float(theta.max()) if theta.size else 0.0,
+        phase=Phase(st.phase).name.lower(),
+        fault=fault,
+        sim_s=float(t_end),
+        wall_s=wall,
+        link=_link_counters(td),
+    )
+
+
+def _link_counters(td: HardwareTrialDiagram) -> dict:
+    status = td.session.status()
+    out = {
+        "egm": {**dataclasses.asdict(status.counters), **dataclasses.asdict(status.sequence)},
+        "netft": dataclasses.asdict(td.netft.sequence_counts()),
+    }
+    if isinstance(td.tilt, UdpTiltSource):
+        counts = td.tilt.receiver.counts()
+        out["tilt"] = {
+            "datagrams": counts.datagrams,
+            "malformed": counts.malformed,
+            **dataclasses.asdict(counts.sequence),
+        }
+    return out
