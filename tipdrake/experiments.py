@@ -384,46 +384,75 @@ def run_trial(
     return _collect(td, simulator, config, t, wall), td, simulator
 
 
-def _collect(td: TrialDiagram, simulator: Simulator, config: TrialConfig, t_end, wall):
-    context = simulator.get_context()
-    est = td.estimator.estimator(td.estimator.GetMyContextFromRoot(context))
-    st = td.controller.state(td.controller.GetMyContextFromRoot(context))
-    safety_ctx = td.safety.GetMyContextFromRoot(context)
-    fault = td.safety.GetOutputPort("fault_reason").Eval(safety_ctx)
+@dataclass
+class Outcome:
+    """What any trial (simulated or real) ends with, read from the experiment systems."""
+
+    status: str
+    reason: str
+    trial: Trial
+    online: Estimate | None
+    offline: Estimate
+    fault: str
+    phase: str
+    cycle_s: float  # first contact until the finger is back at its start
+
+
+def collect_outcome(
+    est_sys, ctrl_sys, safety_sys, context, t_end: float, max_s: float, stop_reason: str = ""
+) -> Outcome:
+    """The log, both estimates and the verdict: the first of a stop reason from outside
+    (a link fault), a safety fault, an aborted retract, an unfinished cycle, or a log the
+    estimator refuses."""
+    est = est_sys.estimator(est_sys.GetMyContextFromRoot(context))
+    st = ctrl_sys.state(ctrl_sys.GetMyContextFromRoot(context))
+    fault = str(
+        safety_sys.GetOutputPort("fault_reason").Eval(safety_sys.GetMyContextFromRoot(context))
+    )
     trial = est.trial()
     online = est.full_fit() if est.n_samples > 100 else None
     offline = estimate(trial)
+    if stop_reason:
+        status, reason = "refused", stop_reason
+    elif fault:
+        status, reason = "refused", f"safety: {fault}"
+    elif st.phase == Phase.ABORT_RETRACT or (st.phase == Phase.HOLD and st.reason):
+        status, reason = "refused", st.reason
+    elif not ctrl_sys.logic.done(st, t_end):
+        status, reason = "refused", f"the trial did not finish within {max_s:.0f} s"
+    elif not offline.ok:
+        status, reason = "refused", offline.reason
+    else:
+        status, reason = "ok", ""
+    cycle = float(st.t_home - st.t_contact) if np.isfinite(st.t_home - st.t_contact) else 0.0
+    return Outcome(
+        status, reason, trial, online, offline, fault, Phase(st.phase).name.lower(), cycle
+    )
+
+
+def _collect(td: TrialDiagram, simulator: Simulator, config: TrialConfig, t_end, wall):
+    context = simulator.get_context()
+    out = collect_outcome(td.estimator, td.controller, td.safety, context, t_end, config.max_sim_s)
     log = td.truth_log.FindLog(context)
     theta_true = log.data()[0]
     theta_star_true = float(np.arctan2(td.meta.geometry().d, td.meta.truth["z_c"]))
     max_theta = float(np.max(theta_true)) if theta_true.size else 0.0
     toppled = bool(max_theta >= theta_star_true)
-    done = td.controller.logic.done(st, t_end)
-    status, reason = "ok", ""
-    if fault:
-        status, reason = "refused", f"safety: {fault}"
-    elif st.phase == Phase.ABORT_RETRACT or (st.phase == Phase.HOLD and st.reason):
-        status, reason = "refused", st.reason
-    elif not done:
-        status, reason = "refused", f"the trial did not finish within {config.max_sim_s:.0f} s"
-    elif not offline.ok:
-        status, reason = "refused", offline.reason
+    status, reason = out.status, out.reason
     if toppled:
         status, reason = "refused", "the object toppled"
-    # The push-retract cycle: first contact until the finger is back at its start.
-    cycle = float(st.t_home - st.t_contact) if np.isfinite(st.t_home - st.t_contact) else 0.0
     return TrialResult(
         status=status,
         reason=reason,
-        online=online,
-        offline=offline,
-        trial=trial,
-        cycle_s=cycle,
+        online=out.online,
+        offline=out.offline,
+        trial=out.trial,
+        cycle_s=out.cycle_s,
         max_theta_true=max_theta,
         theta_star_true=theta_star_true,
         toppled=toppled,
         sim_s=float(context.get_time()),
         wall_s=wall,
-        fault=str(fault),
-        phase=Phase(st.phase).name.lower(),
+        fault=out.fault,
+        phase=out.phase,
     )

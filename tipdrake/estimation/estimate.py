@@ -138,6 +138,8 @@ def estimate(trial: Trial, settings: EstimatorSettings | None = None) -> Estimat
 
 
 def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
+    if len(trial) < 4 * MIN_FIT_SAMPLES or trial.t[-1] <= trial.t[0]:
+        raise Refused(f"only {len(trial)} samples: the trial stopped before it began")
     geometry = trial.meta.geometry()
     g, d = geometry.gravity, geometry.d
     fs = trial.sample_rate

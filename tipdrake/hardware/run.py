@@ -43,8 +43,13 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 from tipdrake.control.push_logic import Phase
 from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.errors import UsageError
-from tipdrake.estimation.estimate import Estimate, estimate
-from tipdrake.experiments import AddExperimentSystems, TrialConfig, check_feasibility
+from tipdrake.estimation.estimate import Estimate
+from tipdrake.experiments import (
+    AddExperimentSystems,
+    TrialConfig,
+    check_feasibility,
+    collect_outcome,
+)
 from tipdrake.hardware.egm_session import EgmTimeoutError
 from tipdrake.hardware.netft_driver import NetFtTimeoutError
 from tipdrake.hardware.station import (
@@ -534,40 +539,22 @@ def _egm_reason(td: HardwareTrialDiagram) -> str:
 
 
 def _collect(td, hw, context, check, stop_reason: str, t_end: float, wall: float):
-    est = td.estimator.estimator(td.estimator.GetMyContextFromRoot(context))
-    st = td.controller.state(td.controller.GetMyContextFromRoot(context))
-    fault = str(
-        td.safety.GetOutputPort("fault_reason").Eval(td.safety.GetMyContextFromRoot(context))
+    out = collect_outcome(
+        td.estimator, td.controller, td.safety, context, t_end, hw.max_trial_s, stop_reason
     )
-    trial = est.trial()
-    online = est.full_fit() if est.n_samples > 100 else None
-    offline = estimate(trial) if len(trial) > 100 else None  # a run stopped at the start
-    theta = trial.theta[np.isfinite(trial.theta)]
-    done = td.controller.logic.done(st, t_end)
-    status, reason = "ok", ""
-    if stop_reason:
-        status, reason = "refused", stop_reason
-    elif fault:
-        status, reason = "refused", f"safety: {fault}"
-    elif st.phase == Phase.ABORT_RETRACT or (st.phase == Phase.HOLD and st.reason):
-        status, reason = "refused", st.reason
-    elif not done:
-        status, reason = "refused", f"the trial did not finish within {hw.max_trial_s:.0f} s"
-    elif offline is None or not offline.ok:
-        status, reason = "refused", "too few samples" if offline is None else offline.reason
-    cycle = float(st.t_home - st.t_contact) if np.isfinite(st.t_home - st.t_contact) else 0.0
+    theta = out.trial.theta[np.isfinite(out.trial.theta)]
     return HardwareRunResult(
-        status=status,
-        reason=reason,
+        status=out.status,
+        reason=out.reason,
         dry_run=False,
         check=check,
-        online=online,
-        offline=offline,
-        trial=trial,
-        cycle_s=cycle,
+        online=out.online,
+        offline=out.offline,
+        trial=out.trial,
+        cycle_s=out.cycle_s,
         max_theta=float(theta.max()) if theta.size else 0.0,
-        phase=Phase(st.phase).name.lower(),
-        fault=fault,
+        phase=out.phase,
+        fault=out.fault,
         sim_s=float(t_end),
         wall_s=wall,
         link=_link_counters(td),
