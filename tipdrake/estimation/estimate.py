@@ -21,7 +21,7 @@ from tipdrake.estimation.conditioning import (
     smooth,
     smooth_derivative,
 )
-from tipdrake.estimation.fit import FitData, FitResult, fit_models
+from tipdrake.estimation.fit import FitData, FitResult, fit_models, linear_estimate
 from tipdrake.estimation.segmentation import Segmentation, segment, white_noise_sd
 from tipdrake.estimation.tilt import ContactPrior, refine_tilt, tag_frames
 from tipdrake.mechanics import cross, face_tangent, pivot_torque, theta_star
@@ -234,24 +234,26 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     both = np.concatenate([push_sel, retract_sel])
     trimmed = np.concatenate([_trim(push_sel, WINDOW_TRIM), _trim(retract_sel, WINDOW_TRIM)])
     try:
-        out.push, out.retract, out.combined, check = fit_models(
+        out.push, out.retract, out.combined = fit_models(
             [
                 (data.subset(push_sel), False),
                 (data.subset(retract_sel), False),
                 (data.subset(both), True),
-                (data.subset(trimmed), True),
             ],
             d,
             g,
         )
+        # Model error the noise model does not know (contact dynamics, compliance, a pivot
+        # that is not quite an edge) shows as estimates that depend on which part of the
+        # tipping is fitted: the shift when the ends of each phase (onset, reversal) are
+        # left out is added to the interval as one more standard error. The linear solution
+        # of both windows measures that shift for a fraction of a full refit's cost.
+        shift = linear_estimate(data.subset(trimmed), d, g) - linear_estimate(
+            data.subset(both), d, g
+        )
     except (ValueError, np.linalg.LinAlgError) as e:
         raise Refused(f"fit failed: {e}") from None
     c = out.combined
-    # Model error the noise model does not know (contact dynamics, compliance, a pivot that
-    # is not quite an edge) shows as estimates that depend on which part of the tipping is
-    # fitted: the shift when the ends of each phase (onset, reversal) are left out is
-    # added to the interval as one more standard error.
-    shift = np.array([check.mass - c.mass, check.z_c - c.z_c])
     c.cov = c.cov + np.outer(shift, shift)
     if c.z_c <= 1.01e-5 or c.mass <= 1.01e-5:
         raise Refused("fit ran into its bounds (non-physical mass or CoM height)")

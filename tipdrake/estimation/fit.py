@@ -155,6 +155,12 @@ def _warm_start(data: FitData, d: float, g: float, with_friction: bool):
     return np.array([m0, zc0, *extra0]), inliers, scale
 
 
+def linear_estimate(data: FitData, d: float, g: float) -> np.ndarray:
+    """(m, z_c) of the warm start alone (with friction and, if given, inertia terms)."""
+    x0, _, _ = _warm_start(data, d, g, with_friction=True)
+    return x0[:2]
+
+
 def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list[FitResult]:
     """Fit several (data, with_friction) models -- push, retract, combined -- at once.
 
@@ -225,6 +231,7 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
         jac=jacobian,
         bounds=(lower, upper),
         loss="soft_l1",
+        method="dogbox",  # bounded; on these small dense problems one evaluation fewer than trf
         f_scale=2.0,
         x_scale="jac",
     )
