@@ -7,7 +7,6 @@ temporary name and renamed, so a failed plot never leaves a half-written PNG.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -17,6 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tipdrake.estimation.estimate import Estimate  # noqa: E402
+from tipdrake.files import atomic_output  # noqa: E402
 from tipdrake.mechanics import restoring_torque  # noqa: E402
 
 PHASE_COLORS = {"push": "tab:red", "retract": "tab:blue", "combined": "black", "truth": "tab:green"}
@@ -24,17 +24,10 @@ PHASE_COLORS = {"push": "tab:red", "retract": "tab:blue", "combined": "black", "
 
 def save_figure(fig, path: str | os.PathLike) -> Path:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=120)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600
-        os.replace(tmp, path)
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, dpi=120)
     finally:
-        Path(tmp).unlink(missing_ok=True)
         plt.close(fig)
     return path
 

@@ -16,13 +16,13 @@ import csv
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from tipdrake.errors import TrialFormatError
+from tipdrake.files import write_text_atomic
 from tipdrake.mechanics import STANDARD_GRAVITY, PivotGeometry
 
 FORMAT = "tipdrake-trial/1"
@@ -299,21 +299,6 @@ def read_trial(path: str | os.PathLike) -> Trial:
     return trial
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; logs are ordinary files
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_trial(trial: Trial, path: str | os.PathLike) -> tuple[Path, Path]:
     """Write NAME.csv + NAME.json; theta is always written, quaternions when present."""
     csv_path, json_path = stem_paths(path)
@@ -335,6 +320,6 @@ def write_trial(trial: Trial, path: str | os.PathLike) -> tuple[Path, Path]:
         if trial.phase is not None:
             cells.append(str(trial.phase[i]))
         lines.append(",".join(cells))
-    _atomic_write(csv_path, "\n".join(lines) + "\n")
-    _atomic_write(json_path, json.dumps(trial.meta.to_json(), indent=2) + "\n")
+    write_text_atomic(csv_path, "\n".join(lines) + "\n")
+    write_text_atomic(json_path, json.dumps(trial.meta.to_json(), indent=2) + "\n")
     return csv_path, json_path

@@ -1,8 +1,9 @@
-"""`python -m tipdrake.reproduce --readme-table DIR | --report DIR`: re-render from a CSV.
+"""`python -m tipdrake.reproduce --readme-table DIR | --report DIR | --update-readme DIR`.
 
 --readme-table prints the headline table (markdown) of DIR/results.csv, so the README's
 "Results" section is generated from a sweep's output, never typed. --report re-draws the
 figures and report.md of DIR from its results.csv without simulating anything.
+--update-readme writes DIR's headline table into README.md between its results markers.
 """
 
 from __future__ import annotations
@@ -20,8 +21,11 @@ def main(argv: list[str] | None = None) -> int:
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--readme-table", metavar="DIR", help="print DIR's headline table")
     group.add_argument("--report", metavar="DIR", help="re-render DIR's figures and report.md")
+    group.add_argument(
+        "--update-readme", metavar="DIR", help="write DIR's headline table into README.md"
+    )
     args = parser.parse_args(argv)
-    out_dir = Path(args.readme_table or args.report)
+    out_dir = Path(args.readme_table or args.report or args.update_readme)
     try:
         if not (out_dir / RESULTS_CSV).is_file():
             raise UsageError(f"{out_dir / RESULTS_CSV}: not found (run tipdrake reproduce)")
@@ -29,6 +33,11 @@ def main(argv: list[str] | None = None) -> int:
             from tipdrake.reproduce.pipeline import readme_table
 
             print(readme_table(out_dir))
+        elif args.update_readme:
+            from tipdrake.reproduce.readme import update_readme
+
+            update_readme(Path("README.md"), out_dir)
+            print("README.md: results section updated")
         else:
             from tipdrake.reproduce.pipeline import render_outputs
 

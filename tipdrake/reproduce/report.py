@@ -393,14 +393,17 @@ def _max_abs_rel(r: Row) -> float:
     return max(abs(rel_error("combined", p)(r)) for p in DISPLAY)
 
 
-def table_runs(rows: Sequence[Row]) -> str:
-    """Every run: status and reason, simulated and wall time (the sweep's cost)."""
+def table_runs(rows: Sequence[Row], link_logs: bool = True) -> str:
+    """Every run: status and reason, simulated and wall time (the sweep's cost). Logs are
+    linked only where they sit beside the report (a copied report keeps just the names)."""
     header = ["run", "status", "reason", "sim (s)", "wall (s)", "real-time factor", "log"]
     out = []
     for g in group_rows(rows).values():
         for r in sorted(g.runs, key=lambda r: r["seed"]):
             name = f"{r['object']} η {r['eta']:g} {r['controller']} seed {r['seed']}"
-            log = f"[{r['trial']}]({r['trial']}.csv)" if r.get("trial") else "—"
+            log = r.get("trial") or "—"
+            if r.get("trial") and link_logs:
+                log = f"[{r['trial']}]({r['trial']}.csv)"
             out.append(
                 [
                     name,
@@ -447,7 +450,12 @@ def _summary(rows: Sequence[Row], sweep: dict | None) -> str:
     return "\n".join(lines)
 
 
-def render_report(rows: Sequence[Row], sweep: dict | None = None, figures: Sequence[str] = ()):
+def render_report(
+    rows: Sequence[Row],
+    sweep: dict | None = None,
+    figures: Sequence[str] = (),
+    link_logs: bool = True,
+):
     """The whole report.md text from results.csv's rows."""
     parts = [
         "# tipdrake: the paper's experiments in simulation",
@@ -482,7 +490,7 @@ def render_report(rows: Sequence[Row], sweep: dict | None = None, figures: Seque
         captions = dict(FIGURES)
         for name in figures:
             parts.append(f"![{captions.get(name, name)}]({name})\n\n{captions.get(name, '')}")
-    parts += ["## All runs", table_runs(rows)]
+    parts += ["## All runs", table_runs(rows, link_logs)]
     return "\n\n".join(parts) + "\n"
 
 
@@ -497,5 +505,6 @@ def write_report(out_dir: str | Path) -> Path:
     rows = read_results(out_dir / RESULTS_CSV)
     figures = [name for name, _ in FIGURES if (out_dir / name).exists()]
     path = out_dir / REPORT_MD
-    path.write_text(render_report(rows, load_sweep_info(out_dir), figures))
+    logs = (out_dir / "trials").is_dir()
+    path.write_text(render_report(rows, load_sweep_info(out_dir), figures, link_logs=logs))
     return path

@@ -11,11 +11,11 @@ from __future__ import annotations
 import csv
 import math
 import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
 from tipdrake.errors import UsageError
+from tipdrake.files import atomic_output
 
 PHASES = ("push", "retract", "combined")
 PARAMS = (("mass", "kg"), ("z_c", "m"), ("theta_star", "rad"))
@@ -119,17 +119,11 @@ def _cell(value: object) -> str:
 def write_results(rows: Iterable[Row], path: str | os.PathLike) -> Path:
     """Write results.csv atomically (a crash mid-sweep never leaves half a file)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".csv")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            writer = csv.writer(f)
-            writer.writerow(COLUMNS)
-            for row in rows:
-                writer.writerow([_cell(row.get(c, "")) for c in COLUMNS])
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    with atomic_output(path) as tmp, tmp.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(COLUMNS)
+        for row in rows:
+            writer.writerow([_cell(row.get(c, "")) for c in COLUMNS])
     return path
 
 
