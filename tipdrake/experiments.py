@@ -125,12 +125,19 @@ class TrialResult:
                 "sim_real_time_factor": self.real_time_factor,
             }
         )
-        if self.online is not None and self.online.ok:
-            c = self.online.combined
-            out["online"] = {"mass": c.mass, "z_c": c.z_c, "theta_star": c.theta_star}
-        if self.fault:
-            out["safety_fault"] = self.fault
+        out.update(loop_json(self.online, self.fault))
         return out
+
+
+def loop_json(online: Estimate | None, fault: str) -> dict:
+    """The closed loop's additions to the output contract: online estimate, safety stop."""
+    out: dict = {}
+    if online is not None and online.ok:
+        c = online.combined
+        out["online"] = {"mass": c.mass, "z_c": c.z_c, "theta_star": c.theta_star}
+    if fault:
+        out["safety_fault"] = fault
+    return out
 
 
 def _meta(setup, eta: float) -> TrialMeta:

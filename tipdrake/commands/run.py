@@ -7,10 +7,10 @@ Exit codes as `simulate`: 0 estimate made (or, with --dry-run, everything ready)
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 from tipdrake.errors import UsageError
+from tipdrake.progress import progress_line
 
 
 def register(subparsers) -> None:
@@ -56,16 +56,7 @@ def run(args: argparse.Namespace) -> int:
         hw.eta = args.eta
     if args.controller is not None:
         hw.controller = args.controller
-    start = time.perf_counter()
-
-    def progress(t: float, phase: str) -> None:
-        wall = time.perf_counter() - start
-        print(
-            f"\rrunning {hw.setup.object}: t = {t:5.1f} s  {phase:<13} (wall {wall:5.1f} s)",
-            end="",
-            file=sys.stderr,
-            flush=True,
-        )
+    progress = progress_line(f"running {hw.setup.object}")
 
     result = run_hardware(hw, dry_run=args.dry_run, progress=None if args.json else progress)
     if result.trial is not None and not args.json:

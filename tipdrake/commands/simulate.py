@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 from tipdrake.errors import UsageError
+from tipdrake.progress import progress_line
 
 OBJECTS = ("box", "heart", "flashlight", "monitor")
 
@@ -123,16 +123,7 @@ def run(args: argparse.Namespace) -> int:
         meshcat = StartHeadlessMeshcat()
         if args.meshcat:
             print(f"meshcat: {meshcat.web_url()}", file=sys.stderr)
-    start = time.perf_counter()
-
-    def progress(t: float, phase: str) -> None:
-        wall = time.perf_counter() - start
-        print(
-            f"\rsimulating {scenario.object}: t = {t:5.1f} s  {phase:<13} (wall {wall:5.1f} s)",
-            end="",
-            file=sys.stderr,
-            flush=True,
-        )
+    progress = progress_line(f"simulating {scenario.object}")
 
     result, trial_diagram, _ = run_trial(config, meshcat=meshcat, progress=progress)
     print(file=sys.stderr)

@@ -49,6 +49,7 @@ from tipdrake.experiments import (
     TrialConfig,
     check_feasibility,
     collect_outcome,
+    loop_json,
 )
 from tipdrake.hardware.egm_session import EgmTimeoutError
 from tipdrake.hardware.netft_driver import NetFtTimeoutError
@@ -383,11 +384,7 @@ class HardwareRunResult:
         if not self.dry_run and self.check is not None and not self.check.reason:
             out.update({"cycle_s": self.cycle_s, "max_theta": self.max_theta, "phase": self.phase})
             out.update({"real_time_s": self.sim_s, "wall_s": self.wall_s, "link": self.link})
-        if self.online is not None and self.online.ok:
-            c = self.online.combined
-            out["online"] = {"mass": c.mass, "z_c": c.z_c, "theta_star": c.theta_star}
-        if self.fault:
-            out["safety_fault"] = self.fault
+        out.update(loop_json(self.online, self.fault))
         return out
 
 
