@@ -15,6 +15,7 @@ with tilt="truth", from the object's pose degraded by the tag noise model (Truth
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from collections.abc import Callable
@@ -284,7 +285,7 @@ def AddExperimentSystems(
 
 def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
     """The closed-loop diagram of one simulated push-retract trial."""
-    scenario = dataclasses.replace(config.scenario)
+    scenario = copy.deepcopy(config.scenario)  # the caller's scenario stays as it was
     if config.tilt == "vision":
         scenario.camera.enabled = True
     scenario.ft_sensor.seed = config.seed
