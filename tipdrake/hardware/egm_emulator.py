@@ -29,6 +29,7 @@ from tipdrake.hardware.egm_messages import (
 )
 from tipdrake.hardware.joint_model import FirstOrderJointModel, JointModel
 from tipdrake.hardware.sequence import SequenceTracker
+from tipdrake.hardware.socket_loop import SocketLoop
 
 _MAX_DATAGRAM = 65535
 
@@ -70,8 +71,10 @@ class EgmEmulatorStats:
     stale_replies: int = 0  # duplicate or older reply seqno
 
 
-class EgmRobotEmulator:
+class EgmRobotEmulator(SocketLoop):
     """Run with start()/stop() (a thread at the cycle rate) or drive `cycle()` yourself."""
+
+    thread_name = "egm-emulator"
 
     def __init__(self, config: EgmEmulatorConfig | None = None, model: JointModel | None = None):
         self.config = config or EgmEmulatorConfig()
@@ -100,12 +103,7 @@ class EgmRobotEmulator:
         self._held_back: bytes | None = None
         self._spike_until = -1.0
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    @property
-    def local_address(self) -> tuple[str, int]:
-        return self._sock.getsockname()
+        self._init_loop()
 
     def reference(self) -> np.ndarray:
         """The planned joints (rad) the robot currently tracks."""
@@ -119,19 +117,6 @@ class EgmRobotEmulator:
     def motors_on(self, now_s: float) -> bool:
         off_at = self._faults.motors_off_after_s
         return off_at is None or now_s < off_at
-
-    def start(self) -> None:
-        if self._thread is not None:
-            raise RuntimeError("emulator already started")
-        self._thread = threading.Thread(target=self._run, name="egm-emulator", daemon=True)
-        self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
-            self._thread = None
-        self._sock.close()
 
     def _run(self) -> None:
         next_cycle = time.monotonic()

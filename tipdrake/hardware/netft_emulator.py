@@ -7,7 +7,6 @@ reaction wrench in a full dry run). Loss and a non-zero status word can be injec
 """
 
 import socket
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -22,6 +21,7 @@ from tipdrake.hardware.netft_protocol import (
     decode_request,
     encode_record,
 )
+from tipdrake.hardware.socket_loop import SocketLoop
 
 WrenchSource = Callable[[float], np.ndarray]  # t (s) -> [tx, ty, tz, fx, fy, fz], SI
 
@@ -37,7 +37,9 @@ class NetFtEmulatorConfig:
     seed: int = 0
 
 
-class NetFtEmulator:
+class NetFtEmulator(SocketLoop):
+    thread_name = "netft-emulator"
+
     def __init__(
         self, config: NetFtEmulatorConfig | None = None, wrench_source: WrenchSource | None = None
     ):
@@ -54,28 +56,12 @@ class NetFtEmulator:
         self._ft_sequence = 0
         self.records_sent = 0
         self.requests = {command: 0 for command in RdtCommand}
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._init_loop()
         self._t0 = time.monotonic()
-
-    @property
-    def local_address(self) -> tuple[str, int]:
-        return self._sock.getsockname()
 
     @property
     def streaming(self) -> bool:
         return self._client is not None
-
-    def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="netft-emulator", daemon=True)
-        self._thread.start()
-
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
-            self._thread = None
-        self._sock.close()
 
     def _run(self) -> None:
         period = 1.0 / self.config.rate_hz
