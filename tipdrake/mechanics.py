@@ -15,6 +15,7 @@ follow, and the force vanishes at theta* = atan(d / z_c).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -45,10 +46,12 @@ class PivotGeometry:
         object.__setattr__(self, "pivot_point", np.asarray(self.pivot_point, dtype=float))
         object.__setattr__(self, "com_xy", np.asarray(self.com_xy, dtype=float))
 
-    @property
+    @cached_property  # the controllers and the safety rules read it every sample
     def push_direction(self) -> np.ndarray:
         """x_O: the horizontal unit vector from the finger's side towards the pivot."""
-        return np.cross(self.axis, _UP)
+        x_O = np.cross(self.axis, _UP)
+        x_O.setflags(write=False)
+        return x_O
 
     @property
     def d(self) -> float:

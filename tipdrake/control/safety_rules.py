@@ -106,6 +106,11 @@ class SafetyState:
     slip: float = math.nan  # m, filtered slip measure along the push
     t_slip: float = math.nan
 
+    def __deepcopy__(self, memo) -> "SafetyState":
+        # Immutable, so the copy Drake makes of abstract state on every update can be the
+        # object itself (a field-by-field deep copy was 5 % of a closed-loop trial).
+        return self
+
 
 class SafetyRules:
     """The rules for one trial's geometry: push_direction (unit 3-vector in W, horizontal)

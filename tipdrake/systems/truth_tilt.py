@@ -11,12 +11,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from tipdrake.noise import TiltNoiseConfig
-from tipdrake.vision.tilt import theta_about_axis
 
 
 class TruthTilt(LeafSystem):
@@ -25,7 +25,7 @@ class TruthTilt(LeafSystem):
 
     def __init__(self, axis_W: np.ndarray, noise: TiltNoiseConfig, seed: int = 0):
         super().__init__()
-        self._axis = np.asarray(axis_W, dtype=float)
+        self._axis = np.asarray(axis_W, dtype=float) / np.linalg.norm(axis_W)
         self._noise = noise
         self._rng = np.random.default_rng(seed)
         self._zero = math.radians(self._rng.uniform(-noise.zero_offset_deg, noise.zero_offset_deg))
@@ -48,7 +48,16 @@ class TruthTilt(LeafSystem):
         return self._pose.Eval(context).rotation().ToQuaternion().wxyz()
 
     def _true(self, context, rest: np.ndarray) -> float:
-        return float(theta_about_axis(self._quat(context)[None, :], self._axis, rest)[0])
+        # One sample through Drake's AngleAxis: the same theta as
+        # tipdrake.vision.tilt.theta_about_axis (a test checks it), without the array
+        # checks that made it a tenth of a closed-loop trial's Python time.
+        R_rel = (
+            self._pose.Eval(context)
+            .rotation()
+            .multiply(RotationMatrix(Quaternion(rest / np.linalg.norm(rest))).inverse())
+        )
+        angle_axis = R_rel.ToAngleAxis()
+        return angle_axis.angle() * float(angle_axis.axis() @ self._axis)
 
     def _init(self, context, discrete_state) -> None:
         x = np.array([self._zero, 1.0, context.get_time(), *self._quat(context)])
