@@ -11,7 +11,7 @@ import pytest
 from tipdrake.cli import main
 from tipdrake.errors import TrialFormatError
 from tipdrake.synthetic import SyntheticConfig, SyntheticObject, make_trial
-from tipdrake.trial import read_trial, write_trial
+from tipdrake.trial import read_trial, stem_paths, write_trial
 
 
 @pytest.fixture(scope="module")
@@ -151,3 +151,11 @@ def test_cli_bad_input_is_one_line_exit_2_nothing_written(log, tmp_path, capsys)
     assert not plot.exists()
     assert main(["estimate", str(tmp_path / "missing.csv")]) == 2
     assert "file not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("given", ["run_eta0.65", "run_eta0.65.csv", "run_eta0.65.json"])
+def test_stem_paths_keep_dots_in_the_name(given):
+    assert stem_paths(Path("out") / given) == (
+        Path("out/run_eta0.65.csv"),
+        Path("out/run_eta0.65.json"),
+    )

@@ -105,7 +105,8 @@ def stem_paths(path: str | os.PathLike) -> tuple[Path, Path]:
     p = Path(path)
     if p.suffix in (".csv", ".json"):
         p = p.with_suffix("")
-    return p.with_suffix(".csv"), p.with_suffix(".json")
+    # Append, not with_suffix: a NAME with dots of its own (box_eta0.65) keeps them.
+    return p.with_name(p.name + ".csv"), p.with_name(p.name + ".json")
 
 
 def _vector(value, n: int, what: str, where: str) -> np.ndarray:
