@@ -1,22 +1,28 @@
 """Real-time factor of the closed-loop trial with the camera rendering at 30 fps (issue 5).
 
-Runs one box trial (controller mpc) with the truth tilt and the same trial with the vision
-tilt (VTK render -> TagTilt), and prints each one's simulated time, wall time, CPU time and
-real-time factor. Then it splits the vision trial's extra cost per camera frame:
+Runs one box trial (controller mpc) with the truth tilt, then the same trial with the vision
+tilt (camera0 -> TagTilt) rendered inline (on the simulation's thread) and in a worker
+process (tipdrake.systems.parallel_camera, on the other core), and the station alone (arm
+holding its pose) without a camera and with each renderer. For each it prints simulated
+time, wall time and CPU time, and the real-time factors (simulated s per wall s, per CPU s).
 
-- rendering: RgbdSensorDiscrete's zero-order holds sample ALL its images every tick, used or
-  not, so each frame renders the colour image AND two depth images (32-bit and 16-bit);
-  each is timed on its own by evaluating the sensor's ports at a changed state;
-- TagTilt: its whole per-frame update (detection, pose, tracker), timed inside the trial.
+CPU time counts the worker process too (it is a child: its time is read after it ends), and
+"sim cpu" is the simulation's own process alone: with the process renderer, rendering is
+moved off it, so "sim cpu" bounds the real-time factor when the two cores are free. On a
+shared machine the wall figures move with the load; compare CPU figures across runs.
 
-CPU time is the figure to compare across runs on a shared machine; wall time is what a user
-waits. Usage: python benchmarks/bench_vision_loop.py [--eta 0.5] [--object box]
+Per camera frame it prints the colour render's cost inline, the worker's render cost, how
+long the simulation was blocked waiting for the worker, and TagTilt's update.
+
+Usage: python benchmarks/bench_vision_loop.py [--eta 0.5] [--object box]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -24,7 +30,47 @@ from pydrake.systems.analysis import Simulator
 from tipdrake.experiments import TrialConfig, run_trial
 from tipdrake.objects import models_dir
 from tipdrake.station import LoadScenario, MakeStation
+from tipdrake.systems.parallel_camera import CloseProcessCameras, WorkerStats
 from tipdrake.systems.tag_tilt import TagTilt
+
+
+@dataclass
+class _Run:
+    sim: float
+    wall: float
+    cpu: float  # this process
+    worker_cpu: float  # finished child processes (the render worker)
+    stats: WorkerStats | None = None
+    fit: object = None
+
+    def line(self, label: str) -> str:
+        total = self.cpu + self.worker_cpu
+        return (
+            f"  {label:26s} sim {self.sim:5.1f} s  wall {self.wall:6.1f} s  cpu {total:6.1f} s"
+            f" (sim {self.cpu:5.1f} + worker {self.worker_cpu:5.1f})   real-time factor"
+            f" {self.sim / self.wall:4.2f} wall, {self.sim / total:4.2f} cpu,"
+            f" {self.sim / self.cpu:4.2f} sim cpu"
+        )
+
+
+class _Meter:
+    """Wall, own CPU and finished-children CPU over a block (os.times counts a child's
+    time once it has been waited for, which closing a ProcessCamera does)."""
+
+    def __enter__(self):
+        self._wall, self._times = time.perf_counter(), os.times()
+        return self
+
+    def __exit__(self, *exc):
+        end = os.times()
+        self.wall = time.perf_counter() - self._wall
+        self.cpu = end.user + end.system - self._times.user - self._times.system
+        self.children = (
+            end.children_user
+            + end.children_system
+            - self._times.children_user
+            - self._times.children_system
+        )
 
 
 class _Clock:
@@ -47,70 +93,80 @@ class _Clock:
         return wrapper
 
 
-def _run(scenario_path: str, eta: float, tilt: str) -> dict:
-    config = TrialConfig(scenario=LoadScenario(scenario_path), eta=eta, tilt=tilt, seed=0)
-    cpu = time.process_time()
-    result, _, _ = run_trial(config)
-    cpu = time.process_time() - cpu
-    sim, wall = result.sim_s, result.wall_s
-    print(
-        f"  {tilt:6s}  {result.status:7s}  sim {sim:5.1f} s  wall {wall:6.1f} s  cpu {cpu:6.1f} s"
-        f"  real-time factor {sim / wall:4.2f} (wall)  {sim / cpu:4.2f} (cpu)"
-    )
+def _trial(scenario_path: str, eta: float, tilt: str, renderer: str) -> _Run:
+    scenario = LoadScenario(scenario_path)
+    scenario.camera.renderer = renderer
+    config = TrialConfig(scenario=scenario, eta=eta, tilt=tilt, seed=0)
+    with _Meter() as meter:
+        result, trial_diagram, _ = run_trial(config)
+        stats = None
+        if tilt == "vision" and renderer == "process":
+            stats = trial_diagram.station.GetSubsystemByName("camera0").stats
+        CloseProcessCameras(trial_diagram.diagram)
+    if result.status != "ok":
+        print(f"  ({tilt} {renderer}: {result.status}, {result.reason})")
     fit = result.offline.combined if result.offline.ok else None
-    return {"sim": sim, "wall": wall, "cpu": cpu, "fit": fit}
+    return _Run(result.sim_s, meter.wall, meter.cpu, meter.children, stats, fit)
 
 
-def _render_costs(scenario_path: str, repeats: int = 20) -> dict[str, tuple[float, float]]:
-    """Mean (wall, cpu) s of rendering each image camera0 produces, at the trial's scene."""
+def _station_alone(scenario_path: str, renderer: str | None, duration: float = 3.0) -> _Run:
+    """The station by itself, arm holding its start pose: the physics (+ camera) floor.
+    The object settles within the first frames, so the arm is nudged every step to keep
+    each frame a new state (a repeated state is never re-rendered by the worker)."""
     scenario = LoadScenario(scenario_path)
-    scenario.camera.enabled = True
-    station = MakeStation(scenario)
-    context = station.CreateDefaultContext()
-    sensor = station.GetSubsystemByName("camera0").sensor()
-    sensor_context = sensor.GetMyContextFromRoot(context)
-    plant = station.GetSubsystemByName("plant")
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    ports = {
-        "colour": sensor.color_image_output_port(),
-        "depth 32F": sensor.depth_image_32F_output_port(),
-        "depth 16U": sensor.depth_image_16U_output_port(),
-    }
-    costs = {}
-    for name, port in ports.items():
-        walls, cpus = [], []
-        for i in range(repeats + 3):  # the first renders warm up VTK
-            q = plant.GetPositions(plant_context)
-            q[0] += 1e-6  # a new state: the cached image is invalid
-            plant.SetPositions(plant_context, q)
-            wall, cpu = time.perf_counter(), time.process_time()
-            port.Eval(sensor_context)
-            if i >= 3:
-                walls.append(time.perf_counter() - wall)
-                cpus.append(time.process_time() - cpu)
-        costs[name] = (float(np.mean(walls)), float(np.mean(cpus)))
-    return costs
-
-
-def _station_alone(scenario_path: str, camera: bool, duration: float = 3.0) -> dict:
-    """The station by itself, arm holding its start pose: the physics (+ camera) floor."""
-    scenario = LoadScenario(scenario_path)
-    scenario.camera.enabled = camera
+    scenario.camera.enabled = renderer is not None
+    scenario.camera.renderer = renderer or "inline"
     station = MakeStation(scenario)
     simulator = Simulator(station)
     context = simulator.get_mutable_context()
-    station.GetInputPort("irb120.position").FixValue(context, np.asarray(scenario.q0))
+    q0 = np.asarray(scenario.q0)
+    command = station.GetInputPort("irb120.position")
+    command.FixValue(context, q0)
     station.GetInputPort("ft_sensor.tare").FixValue(context, [0.0])
-    simulator.AdvanceTo(0.1)
-    wall, cpu = time.perf_counter(), time.process_time()
-    simulator.AdvanceTo(0.1 + duration)
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    label = "with camera" if camera else "no camera  "
-    print(
-        f"  station alone, {label}: real-time factor {duration / wall:4.2f} (wall) "
-        f"{duration / cpu:4.2f} (cpu)"
+    simulator.AdvanceTo(0.1)  # start-up (worker, first render) is not what is measured
+    stats = None
+    with _Meter() as meter:
+        for t in np.arange(0.1, 0.1 + duration, 0.01) + 0.01:
+            command.FixValue(context, q0 + [0.02 * np.sin(t), 0, 0, 0, 0, 0])
+            simulator.AdvanceTo(t)
+        if renderer == "process":
+            stats = station.GetSubsystemByName("camera0").stats
+        CloseProcessCameras(station)
+    return _Run(duration, meter.wall, meter.cpu, meter.children, stats)
+
+
+def _inline_render_cost(scenario_path: str, repeats: int = 20) -> tuple[float, float]:
+    """Mean (wall, cpu) s of one inline colour render of camera0 at a changed state."""
+    scenario = LoadScenario(scenario_path)
+    scenario.camera.enabled = True
+    scenario.camera.renderer = "inline"
+    station = MakeStation(scenario)
+    context = station.CreateDefaultContext()
+    sensor = station.GetSubsystemByName("camera0")
+    sensor_context = sensor.GetMyContextFromRoot(context)
+    plant = station.GetSubsystemByName("plant")
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    walls, cpus = [], []
+    for i in range(repeats + 3):  # the first renders warm up VTK
+        q = plant.GetPositions(plant_context)
+        q[0] += 1e-6  # a new state: the cached image is invalid
+        plant.SetPositions(plant_context, q)
+        wall, cpu = time.perf_counter(), time.process_time()
+        sensor.color_image_output_port().Eval(sensor_context)
+        if i >= 3:
+            walls.append(time.perf_counter() - wall)
+            cpus.append(time.process_time() - cpu)
+    return float(np.mean(walls)), float(np.mean(cpus))
+
+
+def _worker_line(label: str, stats: WorkerStats) -> str:
+    frames = max(stats.frames, 1)
+    return (
+        f"  {label:26s} {stats.frames} frames: render {1e3 * stats.render_cpu_s / frames:5.1f}"
+        f" cpu ms/frame in the worker; simulation blocked {1e3 * stats.blocked_wall_s:6.0f}"
+        f" ms in all ({1e3 * stats.blocked_wall_s / frames:4.1f} ms/frame);"
+        f" worker start-up {stats.startup_wall_s:4.2f} s"
     )
-    return {"sim": duration, "wall": wall, "cpu": cpu}
 
 
 def main() -> None:
@@ -119,50 +175,47 @@ def main() -> None:
     parser.add_argument("--object", default="box", help="a scenario in models/scenarios")
     args = parser.parse_args()
     path = str(models_dir() / "scenarios" / f"{args.object}.yaml")
-    rate = LoadScenario(path).camera.rate_hz
-
-    print(f"closed-loop trial, {args.object}, controller mpc, eta {args.eta}, camera {rate:g} fps")
-    truth = _run(path, args.eta, "truth")
+    camera = LoadScenario(path).camera
+    print(
+        f"closed-loop trial, {args.object}, controller mpc, eta {args.eta}, camera "
+        f"{camera.rate_hz:g} fps {camera.width}x{camera.height}, output delay "
+        f"{1e3 * camera.output_delay_s():.1f} ms"
+    )
+    truth = _trial(path, args.eta, "truth", "inline")
+    print(truth.line("truth tilt"))
     clock = _Clock()
     original = TagTilt._on_frame
     TagTilt._on_frame = clock.timed(original)  # bound at construction: patch before the run
     try:
-        vision = _run(path, args.eta, "vision")
+        runs = {r: _trial(path, args.eta, "vision", r) for r in ("inline", "process")}
     finally:
         TagTilt._on_frame = original
-    frames = clock.calls
-    if truth["fit"] is not None and vision["fit"] is not None:
-        ratios = {
-            name: getattr(vision["fit"], name) / getattr(truth["fit"], name) - 1.0
-            for name in ("mass", "z_c", "theta_star")
-        }
-        print(
-            "  vision vs truth estimate: "
-            + ", ".join(f"{k} {100 * v:+.2f} %" for k, v in ratios.items())
-        )
+    for renderer, run in runs.items():
+        print(run.line(f"vision tilt, {renderer}"))
+    for renderer, run in runs.items():
+        if truth.fit is not None and run.fit is not None:
+            ratios = ", ".join(
+                f"{name} {100 * (getattr(run.fit, name) / getattr(truth.fit, name) - 1):+.2f} %"
+                for name in ("mass", "z_c", "theta_star")
+            )
+            print(f"  vision ({renderer}) vs truth estimate: {ratios}")
 
-    print(f"\nper camera frame ({frames} frames in the vision trial; wall / cpu ms)")
-    extra_wall = (vision["wall"] - truth["wall"]) / frames
-    extra_cpu = (vision["cpu"] - truth["cpu"]) / frames
-    print(f"  vision trial minus truth trial  {1e3 * extra_wall:6.1f} / {1e3 * extra_cpu:6.1f}")
-    renders = _render_costs(path)
-    for name, (wall, cpu) in renders.items():
-        print(f"  render {name:9s}                {1e3 * wall:6.1f} / {1e3 * cpu:6.1f}")
+    print("\nstation alone, arm holding (nudged), 3 s")
+    print(_station_alone(path, None).line("no camera"))
+    alone = {r: _station_alone(path, r) for r in ("inline", "process")}
+    for renderer, run in alone.items():
+        print(run.line(f"camera {renderer}"))
+
+    print("\nper camera frame")
+    wall, cpu = _inline_render_cost(path)
+    print(f"  inline colour render       {1e3 * wall:5.1f} wall / {1e3 * cpu:5.1f} cpu ms")
+    print(_worker_line("worker, vision trial", runs["process"].stats))
+    print(_worker_line("worker, station alone", alone["process"].stats))
+    frames = max(clock.calls, 1)
     print(
-        f"  TagTilt update (detect + track)  {1e3 * clock.wall / frames:6.1f} / "
-        f"{1e3 * clock.cpu / frames:6.1f}"
+        f"  TagTilt update             {1e3 * clock.wall / frames:5.1f} wall / "
+        f"{1e3 * clock.cpu / frames:5.1f} cpu ms ({clock.calls} updates, both vision trials)"
     )
-    render_cpu = sum(cpu for _, cpu in renders.values())
-    depth_cpu = render_cpu - renders["colour"][1]
-    print(
-        f"\nrendering alone costs {render_cpu * rate:.2f} cpu s per simulated s "
-        f"(depth, unused: {depth_cpu * rate:.2f}), so it caps the real-time factor at "
-        f"{1 / (render_cpu * rate):.2f} even with everything else free "
-        f"({1 / (renders['colour'][1] * rate):.2f} with colour only)."
-    )
-    print()
-    _station_alone(path, camera=False)
-    _station_alone(path, camera=True)
 
 
 if __name__ == "__main__":

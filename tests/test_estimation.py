@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from tipdrake.estimation.estimate import estimate
+from tipdrake.noise import TiltNoiseConfig
 from tipdrake.synthetic import SyntheticConfig, SyntheticObject, make_trial, random_object
 
 BOX = SyntheticObject(name="box")  # the paper's box (objects.md truth)
@@ -172,3 +173,20 @@ def test_no_retract_is_refused(nominal):
         setattr(trial, name, getattr(trial, name)[:stop])
     e = estimate(trial)
     assert not e.ok and e.reason
+
+
+def test_logged_tilt_age_removes_the_camera_latency_from_the_estimate():
+    """Frames dated at capture (t - tilt_age): a 150 ms camera gives the 30 ms camera's
+    estimate; without the column the same latency biases the mass."""
+
+    def fit(latency_s: float, log_age: bool):
+        cfg = SyntheticConfig(
+            speed=0.01, tilt=TiltNoiseConfig(latency_s=latency_s), log_tilt_age=log_age
+        )
+        return estimate(make_trial(SyntheticObject(), cfg, seed=2)).combined
+
+    fast, slow = fit(0.03, True), fit(0.15, True)
+    assert slow.mass == pytest.approx(fast.mass, rel=5e-4)
+    assert slow.z_c == pytest.approx(fast.z_c, rel=5e-4)
+    undated = fit(0.15, False)
+    assert abs(undated.mass / fast.mass - 1) > 4 * abs(slow.mass / fast.mass - 1)

@@ -159,3 +159,19 @@ def test_stem_paths_keep_dots_in_the_name(given):
         Path("out/run_eta0.65.csv"),
         Path("out/run_eta0.65.json"),
     )
+
+
+def test_tilt_age_column_round_trips_and_rejects_negative_ages(tmp_path):
+    trial = make_trial(SyntheticObject(), SyntheticConfig(), seed=3)
+    trial.tilt_age = np.full(len(trial), 0.031)
+    csv_path, _ = write_trial(trial, tmp_path / "aged")
+    back = read_trial(csv_path)
+    np.testing.assert_allclose(back.tilt_age, 0.031)
+    text = csv_path.read_text().splitlines()
+    col = text[0].split(",").index("tilt_age")
+    cells = text[5].split(",")
+    cells[col] = "-0.01"
+    text[5] = ",".join(cells)
+    csv_path.write_text("\n".join(text) + "\n")
+    with pytest.raises(TrialFormatError, match="line 6: column 'tilt_age': negative age"):
+        read_trial(csv_path)

@@ -55,6 +55,7 @@ from tipdrake.station import (
 from tipdrake.systems.faults import FreezeAfter
 from tipdrake.systems.kinematics import FingertipKinematics
 from tipdrake.systems.online_estimator import OnlineTipEstimator
+from tipdrake.systems.parallel_camera import CloseProcessCameras
 from tipdrake.systems.push_controller import PushRetractController
 from tipdrake.systems.safety import SafetyMonitor
 from tipdrake.systems.truth_tilt import TruthTilt
@@ -209,6 +210,7 @@ def AddExperimentSystems(
     builder.Connect(kin.GetOutputPort("sensor.rotation"), est.GetInputPort("sensor.rotation"))
     builder.Connect(tilt.GetOutputPort("theta"), est.GetInputPort("theta"))
     builder.Connect(tilt.GetOutputPort("tag_visible"), est.GetInputPort("tag_visible"))
+    builder.Connect(tilt.GetOutputPort("theta_age"), est.GetInputPort("theta_age"))
 
     # Start pose and how fast the tilt grows per metre of push (rigid contact kinematics).
     plant_context = arm.CreateDefaultContext()
@@ -325,10 +327,11 @@ def _add_tag_tilt(builder, station, scenario: Scenario, setup):
     """TagTilt on the station's camera0, with the pivot axis seen from the pose the station
     renders from (CameraPoseOf), so the same theta sign and rest as the truth tilt.
 
-    It ticks one millisecond (a plant step) after each camera frame: ticking together,
-    Drake's simultaneous updates would hand it the previous frame, 1/rate_hz of lag that
-    TruthTilt does not have and that changes the trial (measured on the box at eta 0.5: the
-    estimates 0.5 % from the truth-tilt trial's with the lag, 0.1 % with the offset).
+    It ticks one millisecond (a plant step) after each frame appears (output_delay after its
+    capture): ticking together, Drake's simultaneous updates would hand it the previous
+    frame, 1/rate_hz more lag (measured on the box at eta 0.5: the estimates 0.5 % from the
+    truth-tilt trial's with that lag, 0.1 % without). Frames carry their capture time
+    (camera0.image_time), so theta_age includes the camera's latency.
     """
     from tipdrake.objects import TAG_ID, TAG_SIZE
     from tipdrake.station import CameraPoseOf
@@ -346,12 +349,12 @@ def _add_tag_tilt(builder, station, scenario: Scenario, setup):
             axis_W=setup.pivot_axis_W,
             X_WC=CameraPoseOf(scenario),
             rate_hz=cam.rate_hz,
-            frame_offset_s=1e-3,
+            frame_offset_s=(cam.output_delay_s() + 1e-3) % (1.0 / cam.rate_hz),
+            image_time_input=True,
         ),
     )
-    builder.Connect(
-        station.GetOutputPort("camera0.rgb_image"), tilt.GetInputPort("camera0.rgb_image")
-    )
+    for port in ("camera0.rgb_image", "camera0.image_time"):
+        builder.Connect(station.GetOutputPort(port), tilt.GetInputPort(port))
     return tilt
 
 
@@ -360,7 +363,10 @@ def run_trial(
     meshcat=None,
     progress: Callable[[float, str], None] | None = None,
 ) -> tuple[TrialResult, TrialDiagram, Simulator]:
-    """Build and simulate one trial until the controller is done (or max_sim_s)."""
+    """Build and simulate one trial until the controller is done (or max_sim_s).
+
+    The diagram and simulator come back for inspection; a process camera's worker is closed,
+    so the simulator is not to be advanced again."""
     td = BuildTrialDiagram(config, meshcat=meshcat)
     diagram = td.diagram
     simulator = Simulator(diagram)
@@ -389,7 +395,11 @@ def run_trial(
         if td.controller.logic.done(st, t):
             break
     wall = time.perf_counter() - start
-    return _collect(td, simulator, config, t, wall), td, simulator
+    result = _collect(td, simulator, config, t, wall)
+    # A process camera's worker would otherwise live until the interpreter exits (pydrake
+    # keeps the diagram alive): the trial is over, so the simulator is not advanced again.
+    CloseProcessCameras(td.diagram)
+    return result, td, simulator
 
 
 @dataclass

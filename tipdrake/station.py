@@ -6,7 +6,7 @@ station (DESIGN.md), so controllers and estimators run unchanged on either:
   inputs   irb120.position (6, rad, desired joints), ft_sensor.tare (1)
   outputs  irb120.position_measured (6), irb120.velocity_estimated (6),
            ft_sensor.wrench (6: torque then force, sensor frame, tared, noisy),
-           camera0.rgb_image (only when scenario.camera.enabled)
+           camera0.rgb_image, camera0.image_time (only when scenario.camera.enabled)
   cheats   object.pose (RigidTransform), object.state (13), contact_results,
            ft_sensor.wrench_true (noiseless, untared), irb120.state (12)
 
@@ -77,6 +77,7 @@ from tipdrake.objects import (
     resting_offset_z,
 )
 from tipdrake.systems.ft_sensor import FtSensor
+from tipdrake.systems.parallel_camera import CaptureTime, ProcessCamera
 
 ARM_URL = f"package://{PACKAGE_NAME}/irb120/irb120.sdf"
 TOOL_URL = f"package://{PACKAGE_NAME}/irb120/tool.sdf"
@@ -134,11 +135,24 @@ class FtSensorConfig:
         return WrenchNoiseConfig(**dataclasses.asdict(self.noise))
 
 
+CAMERA_RENDERERS = ("process", "inline")
+
+
 @dataclass
 class CameraConfig:
     """Pinhole camera; default pose (X_WC = None): looking along the pivot axis at the
     object's tag from `distance`, as in the paper's rig (the tilt is the tag's in-plane
-    rotation). Default fov_y gives fy = 1000 px at 480 rows."""
+    rotation). Default fov_y gives fy = 1000 px at 480 rows.
+
+    Timing (both renderers, RgbdSensorAsync's semantics): frame i is captured at i / rate_hz
+    and appears on camera0.rgb_image `output_delay` s later, the camera's latency (exposure,
+    readout, USB); camera0.image_time gives its capture time. None: 0.9 / rate_hz, which
+    leaves the process renderer most of a period to render in parallel.
+
+    renderer: "process" renders in a worker process on another core
+    (tipdrake.systems.parallel_camera), "inline" renders on the simulation's thread
+    (RgbdSensor + zero-order holds; no multiprocessing needed, and output_delay may be 0).
+    """
 
     enabled: bool = False
     width: int = 640
@@ -147,6 +161,12 @@ class CameraConfig:
     rate_hz: float = 30.0
     distance: float = 0.6  # m, tag to camera, for the default pose
     X_WC: Transform | None = None
+    renderer: str = "process"
+    output_delay: float | None = None  # s
+
+    def output_delay_s(self) -> float:
+        """The capture-to-output latency in s (output_delay, or its default)."""
+        return 0.9 / self.rate_hz if self.output_delay is None else float(self.output_delay)
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
@@ -506,7 +526,46 @@ def CameraPoseOf(scenario: Scenario) -> RigidTransform:
     return DefaultCameraPose(scenario, X_WO.multiply(geometry.p_OCm if p_OT is None else p_OT))
 
 
-def _add_camera(builder, scene_graph, X_WC: RigidTransform, camera: CameraConfig):
+def _validate_camera(camera: CameraConfig) -> None:
+    if camera.renderer not in CAMERA_RENDERERS:
+        raise UsageError(
+            f"camera.renderer must be one of {', '.join(CAMERA_RENDERERS)}, got {camera.renderer!r}"
+        )
+    if not camera.rate_hz > 0:
+        raise UsageError(f"camera.rate_hz must be positive, got {camera.rate_hz}")
+    delay, period = camera.output_delay_s(), 1.0 / camera.rate_hz
+    low_ok = delay > 0 if camera.renderer == "process" else delay >= 0
+    if not (low_ok and delay < period):
+        bound = "(0" if camera.renderer == "process" else "[0"
+        raise UsageError(
+            f"camera.output_delay must be in {bound}, 1/rate_hz = {period:.4f}) s for the "
+            f"{camera.renderer} renderer, got {delay}"
+        )
+
+
+def _add_camera(builder, plant, scene_graph, scenario: Scenario) -> None:
+    """camera0: exports camera0.rgb_image and camera0.image_time (CameraConfig's timing).
+
+    scenario must be resolved (the process renderer's worker rebuilds the scene from it).
+    """
+    camera = scenario.camera
+    _validate_camera(camera)
+    period, delay = 1.0 / camera.rate_hz, camera.output_delay_s()
+    if camera.renderer == "process":
+        sensor = builder.AddNamedSystem(
+            "camera0",
+            ProcessCamera(
+                scenario,
+                plant.num_positions(),
+                plant.num_velocities(),
+                rate_hz=camera.rate_hz,
+                output_delay=delay,
+            ),
+        )
+        builder.Connect(plant.get_state_output_port(), sensor.GetInputPort("plant_state"))
+        builder.ExportOutput(sensor.GetOutputPort("rgb_image"), "camera0.rgb_image")
+        builder.ExportOutput(sensor.GetOutputPort("image_time"), "camera0.image_time")
+        return
     scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
     core = RenderCameraCore(
         RENDERER,
@@ -516,7 +575,7 @@ def _add_camera(builder, scene_graph, X_WC: RigidTransform, camera: CameraConfig
     )
     sensor = RgbdSensor(
         scene_graph.world_frame_id(),
-        X_WC,
+        CameraPoseOf(scenario),
         ColorRenderCamera(core, False),
         DepthRenderCamera(core, DepthRange(0.06, 4.9)),
     )
@@ -527,12 +586,22 @@ def _add_camera(builder, scene_graph, X_WC: RigidTransform, camera: CameraConfig
     builder.Connect(scene_graph.get_query_output_port(), rgbd.query_object_input_port())
     hold = builder.AddNamedSystem(
         "camera0_hold",
-        ZeroOrderHold(
-            1.0 / camera.rate_hz, AbstractValue.Make(ImageRgba8U(camera.width, camera.height))
-        ),
+        ZeroOrderHold(period, AbstractValue.Make(ImageRgba8U(camera.width, camera.height))),
     )
     builder.Connect(rgbd.color_image_output_port(), hold.get_input_port())
-    builder.ExportOutput(hold.get_output_port(), "camera0.rgb_image")
+    image = hold.get_output_port()
+    if delay > 0:
+        # The latency: a second hold republishes each frame output_delay after its capture
+        # (empty before the first one, as the process renderer's output).
+        latency = builder.AddNamedSystem(
+            "camera0_latency",
+            ZeroOrderHold(period, AbstractValue.Make(ImageRgba8U(0, 0)), delay),
+        )
+        builder.Connect(image, latency.get_input_port())
+        image = latency.get_output_port()
+    clock = builder.AddNamedSystem("camera0_time", CaptureTime(camera.rate_hz, delay))
+    builder.ExportOutput(image, "camera0.rgb_image")
+    builder.ExportOutput(clock.get_output_port(), "camera0.image_time")
 
 
 def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Diagram:
@@ -618,7 +687,7 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
 
     if scenario.camera.enabled:
-        _add_camera(builder, scene_graph, CameraPoseOf(scenario), scenario.camera)
+        _add_camera(builder, plant, scene_graph, scenario)
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat).set_name("meshcat_visualizer")
     diagram = builder.Build()

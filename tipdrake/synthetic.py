@@ -70,6 +70,7 @@ class SyntheticConfig:
     wrench: WrenchNoiseConfig = field(default_factory=WrenchNoiseConfig)
     tilt: TiltNoiseConfig = field(default_factory=TiltNoiseConfig)
     log_quaternion: bool = False
+    log_tilt_age: bool = False  # write the tilt's age (latency + hold) as the log's tilt_age
     gravity: float = STANDARD_GRAVITY
 
 
@@ -199,7 +200,7 @@ def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: i
     noise = WrenchNoise(cfg.wrench, rng)
     force_meas = F_W + noise.sample(t_arr)[:, 3:]
 
-    theta_log, visible, frame_id = _tag_samples(t_arr, theta_true, cfg.tilt, rng)
+    theta_log, visible, frame_id, age = _tag_samples(t_arr, theta_true, cfg.tilt, rng)
     quat = None
     if cfg.log_quaternion:
         quat = _tag_quaternions(theta_log, frame_id, axis_W, cfg.tilt, rng)
@@ -212,12 +213,14 @@ def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: i
         tag_visible=visible if not visible.all() else None,
         quat=quat,
         phase=np.array(phases),
+        tilt_age=age if cfg.log_tilt_age else None,
     )
 
 
 def _tag_samples(t, theta_true, cfg: TiltNoiseConfig, rng: np.random.Generator):
     """Camera frames at cfg.rate_hz with a random phase, noise, a zero offset, latency and
-    drops, held between frames: what a 500 Hz log of a 30 Hz tag tracker looks like."""
+    drops, held between frames: what a 500 Hz log of a 30 Hz tag tracker looks like. Returns
+    the held tilt, its visibility, the frame index (-1 before the first) and its age (s)."""
     period = 1.0 / cfg.rate_hz
     t_frames = np.arange(t[0] + rng.uniform(0, period), t[-1], period)
     zero = np.deg2rad(rng.uniform(-cfg.zero_offset_deg, cfg.zero_offset_deg))
@@ -235,7 +238,8 @@ def _tag_samples(t, theta_true, cfg: TiltNoiseConfig, rng: np.random.Generator):
     visible = have & ~dropped[idx_c]
     visible[~have] = True  # before the first frame: the rest reading
     theta_log[~have] = zero
-    return theta_log, visible, np.where(have, idx_c, -1)
+    age = np.where(have, t - t_frames[idx_c], 0.0)
+    return theta_log, visible, np.where(have, idx_c, -1), age
 
 
 def _tag_quaternions(theta_log, frame_id, axis_W, cfg: TiltNoiseConfig, rng):

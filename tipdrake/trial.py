@@ -8,6 +8,9 @@ interrupted run never leaves half a log.
 Extension of the format (keeps old files valid): an optional `tag_visible` column (0/1).
 Rows with tag_visible = 0 are dropped camera frames: their theta or quaternion is ignored
 (a zero quaternion is allowed there) and they are marked stale instead of being fitted.
+A second optional column, `tilt_age` (s, >= 0), is how old the row's tilt measurement is
+(a camera's latency plus the time since its frame): the estimator dates each tag frame at
+its capture time, t - tilt_age, instead of when it arrived.
 """
 
 from __future__ import annotations
@@ -84,6 +87,7 @@ class Trial:
     quat: np.ndarray | None = None  # (N, 4) wxyz, when the log carried orientation
     phase: np.ndarray | None = None  # (N,) str
     torque: np.ndarray | None = None  # (N, 3) N m, sensor torques
+    tilt_age: np.ndarray | None = None  # (N,) s, age of each row's tilt; None: 0
 
     def __len__(self) -> int:
         return len(self.t)
@@ -233,6 +237,10 @@ def read_trial(path: str | os.PathLike) -> Trial:
             i = int(np.argmax(bad))
             raise TrialFormatError(f"{where}: line {i + 2}: column '{name}': {arr[i]} (NaN/inf)")
 
+    tilt_age = values.get("tilt_age")
+    if tilt_age is not None and np.any(tilt_age < 0):
+        i = int(np.argmax(tilt_age < 0))
+        raise TrialFormatError(f"{where}: line {i + 2}: column 'tilt_age': negative age")
     t = values["t"]
     dt = np.diff(t)
     if np.any(dt <= 0):
@@ -288,6 +296,7 @@ def read_trial(path: str | os.PathLike) -> Trial:
         quat=quat,
         phase=phase,
         torque=torque,
+        tilt_age=tilt_age,
     )
     from tipdrake.estimation.segmentation import contact_mask
 
@@ -313,6 +322,8 @@ def write_trial(trial: Trial, path: str | os.PathLike) -> tuple[Path, Path]:
         columns += [(n, trial.torque[:, i]) for i, n in enumerate(TORQUE)]
     if trial.tag_visible is not None or not np.all(np.isfinite(trial.theta)):
         columns.append(("tag_visible", trial.fresh.astype(float)))
+    if trial.tilt_age is not None:
+        columns.append(("tilt_age", trial.tilt_age))
     names = [c[0] for c in columns]
     table = np.column_stack([c[1] for c in columns])
     lines = [",".join(names + (["phase"] if trial.phase is not None else []))]

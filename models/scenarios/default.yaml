@@ -46,3 +46,8 @@ camera:
   fov_y: 0.47108996144172666
   rate_hz: 30.0
   distance: 0.6
+  # "process": rendered in a worker process, in parallel with the simulation; "inline": on
+  # the simulation's thread. Both give the same images at the same times.
+  renderer: process
+  # output_delay (s, absent: 0.9 / rate_hz): latency from a frame's capture to its output;
+  # camera0.image_time gives the capture time. The inline renderer also accepts 0.

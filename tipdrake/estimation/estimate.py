@@ -164,7 +164,11 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
 
     # Tag frames: rest (out of contact, with margin) and tipping windows, by time.
     frames = tag_frames(trial.theta, trial.fresh)
+    # A frame is dated when it was captured: a camera's latency would otherwise lag the tag
+    # behind the kinematic tilt it anchors (0.6 % on the box at eta 0.5 for 30 ms).
     t_fr, th_fr = trial.t[frames], trial.theta[frames]
+    if trial.tilt_age is not None:
+        t_fr = t_fr - trial.tilt_age[frames]
     margin = 0.2
     rest = (t_fr < t[seg.contact[0]] - margin) | (t_fr > t[seg.contact[1] - 1] + margin)
     tip_fr = ((t_fr >= t[seg.push[0]]) & (t_fr < t[seg.push[1] - 1])) | (

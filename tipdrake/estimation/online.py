@@ -60,12 +60,12 @@ class _Buffer:
 class OnlineEstimator:
     """State of one trial as it happens. Call add_sample for every F/T sample."""
 
-    # Buffer columns: t, fx, fy, fz, px, py, pz, theta, tag_visible
+    # Buffer columns: t, fx, fy, fz, px, py, pz, theta, tag_visible, tilt_age
     def __init__(self, geometry: PivotGeometry, config: OnlineConfig, meta: TrialMeta):
         self.geometry = geometry
         self.config = config
         self.meta = meta
-        self._buf = _Buffer(9)
+        self._buf = _Buffer(10)
         self._push_dir = geometry.push_direction
         self._axis = geometry.axis
         self._pivot = geometry.pivot_point
@@ -101,10 +101,15 @@ class OnlineEstimator:
         return self
 
     # -- per sample ----------------------------------------------------------------------
-    def add_sample(self, t: float, F_W, p_W, theta: float, tag_visible: bool) -> None:
+    def add_sample(
+        self, t: float, F_W, p_W, theta: float, tag_visible: bool, tilt_age: float = 0.0
+    ) -> None:
+        """One F/T sample with the fingertip position and the latest tilt; tilt_age (s) is
+        how old that tilt is (camera latency included), logged so the fit can date it."""
         fx, fy, fz = float(F_W[0]), float(F_W[1]), float(F_W[2])
         px, py, pz = float(p_W[0]), float(p_W[1]), float(p_W[2])
-        self._buf.append((t, fx, fy, fz, px, py, pz, theta, 1.0 if tag_visible else 0.0))
+        visible = 1.0 if tag_visible else 0.0
+        self._buf.append((t, fx, fy, fz, px, py, pz, theta, visible, tilt_age))
         if not self.contact and not self.retract:
             b = self._bias_sum
             b[0], b[1], b[2] = b[0] + fx, b[1] + fy, b[2] + fz
@@ -195,6 +200,7 @@ class OnlineEstimator:
             theta=theta,
             meta=self.meta,
             tag_visible=None if visible.all() else visible,
+            tilt_age=d[:, 9].copy() if np.any(d[:, 9] != 0.0) else None,
         )
 
     def full_fit(self) -> Estimate:

@@ -37,6 +37,8 @@ class OnlineTipEstimator(LeafSystem):
         self._R = self.DeclareVectorInputPort("sensor.rotation", 9)
         self._theta = self.DeclareVectorInputPort("theta", 1)
         self._visible = self.DeclareVectorInputPort("tag_visible", 1)
+        # Optional: the tilt's age (camera latency included), logged for the fit.
+        self._theta_age = self.DeclareVectorInputPort("theta_age", 1)
         # The controller's phase: nothing is recorded before its tare is over (an untared
         # reading is not a force on the object).
         self._phase = self.DeclareVectorInputPort("phase", 1)
@@ -83,6 +85,7 @@ class OnlineTipEstimator(LeafSystem):
             self._p.Eval(context),
             float(self._theta.Eval(context)[0]),
             bool(self._visible.Eval(context)[0] > 0.5),
+            float(self._theta_age.Eval(context)[0]) if self._theta_age.HasValue(context) else 0.0,
         )
 
     def _on_fit(self, context, state) -> None:

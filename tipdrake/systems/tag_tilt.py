@@ -16,6 +16,13 @@ Outputs, all sampled (they change only at camera frames, except the age):
   tag_rotvec   (3) rotation vector (rad, camera frame) of R_CT R_CT(rest)^T for the latest
                    frame, NaN when none: log it and call vision.tilt.estimate_tilt_axis to
                    check the pivot axis after a trial.
+
+Optional input `{camera}.image_time` (1, s; declared with image_time_input=True): the
+capture time of the image on the image port (the simulated camera0 exports it). When
+connected, each frame is stamped with its capture time instead of TagTilt's tick, so
+theta_age includes the camera's latency (the safety monitor's stale check sees the real
+age), and a frame already processed is not processed again. Without it (the hardware
+camera source) the frame is stamped with the tick time.
 """
 
 from __future__ import annotations
@@ -64,6 +71,10 @@ class TagTilt(LeafSystem):
     instant, TagTilt processes the frame taken one period earlier (a full period of lag that
     is an artefact of event ordering, not of any camera). A small positive offset (shorter
     than the period) makes it read the frame of the same tick, at that offset's latency.
+    With a camera that outputs each frame output_delay after its capture (the simulated
+    camera0), tick at output_delay plus that small offset to read each frame as it appears.
+
+    image_time_input: declare the `{camera}.image_time` input (module docstring).
     """
 
     def __init__(
@@ -82,6 +93,7 @@ class TagTilt(LeafSystem):
         camera: str = "camera0",
         quad_decimate: float = 2.0,
         frame_offset_s: float = 0.0,
+        image_time_input: bool = False,
     ):
         super().__init__()
         if (axis_C is None) == (axis_W is None) or (axis_W is not None and X_WC is None):
@@ -103,6 +115,9 @@ class TagTilt(LeafSystem):
         self._image_port = self.DeclareAbstractInputPort(
             f"{camera}.rgb_image", Value[ImageRgba8U](intrinsics.width, intrinsics.height)
         )
+        self._image_time_port = None
+        if image_time_input:
+            self._image_time_port = self.DeclareVectorInputPort(f"{camera}.image_time", 1)
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(TagTiltState(initial_tracker_state(self._config)))
         )
@@ -121,18 +136,30 @@ class TagTilt(LeafSystem):
     def tracker_config(self) -> TiltTrackerConfig:
         return self._config
 
+    def _frame_time(self, context: Context) -> float:
+        """When the image on the port was taken: its capture time if the camera says so
+        (NaN before its first frame), else this tick's time."""
+        if self._image_time_port is not None and self._image_time_port.HasValue(context):
+            return float(self._image_time_port.Eval(context)[0])
+        return context.get_time()
+
     def _on_frame(self, context: Context, state: State) -> None:
         old = context.get_abstract_state(self._state_index).get_value()
+        t_frame = self._frame_time(context)
+        if old.sample is not None and t_frame == old.sample.t:
+            return  # the camera has no newer frame (the state keeps its current value)
+        if not math.isfinite(t_frame):
+            t_frame = context.get_time()  # no frame yet: a missing sample at this tick
         image = self._image_port.Eval(context)
         detection = None
         if image.width() > 0 and image.height() > 0:
             detection = self._detector.find(image.data, self._tag_id, old.corners_px)
         if detection is None:
-            tracker, sample = tilt_step(self._config, old.tracker, context.get_time(), None)
+            tracker, sample = tilt_step(self._config, old.tracker, t_frame, None)
             new = TagTiltState(tracker, sample, None)
         else:
             tracker, sample = tilt_step(
-                self._config, old.tracker, context.get_time(), detection.R_CT, detection.p_CT
+                self._config, old.tracker, t_frame, detection.R_CT, detection.p_CT
             )
             new = TagTiltState(tracker, sample, detection.corners_px)
         state.get_mutable_abstract_state(self._state_index).set_value(new)
