@@ -281,14 +281,22 @@ def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, c
     assert (
         result["link"]["egm"]["refused_targets"] == 0 and result["link"]["tilt"]["received"] > 100
     )
+    # One F/T record per logged sample (the run is paced per sample period): paced per EGM
+    # period, 27 % of the rows were repeats and z_c came out +1.7 % from the pure sim.
+    netft = result["link"]["netft"]
+    assert netft["repeated_samples"] < 0.1 * netft["samples"], result["link"]
 
     pure, _, _ = run_trial(TrialConfig(scenario=hw.setup, eta=0.5, controller="mpc", seed=0))
     assert pure.status == "ok"
     expected = pure.offline.combined
-    print(f"hardware path {result['combined']}, pure sim mass {expected.mass} z_c {expected.z_c}")
-    assert result["combined"]["mass"] == pytest.approx(expected.mass, rel=0.02)
-    # KNOWN GAP: z_c over the loopback path measured +1.1 to +2.9 % from the pure sim (one
-    # run -2.4 %), a systematic shift traced to the finger-object friction ratio (fz/fx
-    # -0.47 vs -0.54 pushing, 0.30 vs 0.21 retracting), not yet explained. The issue asks
-    # for 2 %; this asserts 4 % so the suite is not flaky while it is open.
-    assert result["combined"]["z_c"] == pytest.approx(expected.z_c, rel=0.04)
+    got = result["combined"]
+    d_mass, d_z_c = got["mass"] / expected.mass - 1, got["z_c"] / expected.z_c - 1
+    print(
+        f"hardware path mass {got['mass']:.5f} z_c {got['z_c']:.5f}, pure sim mass "
+        f"{expected.mass:.5f} z_c {expected.z_c:.5f}: {100 * d_mass:+.2f} % / "
+        f"{100 * d_z_c:+.2f} %, link {result['link']}"
+    )
+    # The issue's 2 %; the two runs' noise realisations differ (the rig draws its own per
+    # record), which alone spreads z_c by about 0.5 % (SD).
+    assert got["mass"] == pytest.approx(expected.mass, rel=0.02)
+    assert got["z_c"] == pytest.approx(expected.z_c, rel=0.02)

@@ -89,6 +89,26 @@ def _command_trajectory(q0: np.ndarray, push) -> tuple[PiecewisePolynomial, floa
     return q, breaks[-1], q_turned
 
 
+def test_rig_steps_on_the_plant_grid_so_a_smooth_move_reads_a_smooth_wrench():
+    """Off-grid AdvanceTo targets (t0 + dt summed over thousands of steps) made the station
+    skip or repeat a reference sample where the rounding flipped: wrist F/T jumps of up to
+    0.38 N in this move (and false contacts on loopback). On the grid it stays smooth."""
+    with SimulatedRig(_box_scenario(noise=False), reference_filter_s=0.02) as rig:
+        q0 = np.asarray(rig.scenario.q0)
+        away = np.array([0.0, -2e-3, 4e-3, 0.0, -2e-3, 0.0])  # rad/s: finger back, off the box
+        start = rig.latest().sim_time
+        forces, times = [], []
+        for k in range(1, 1251):  # 2.5 s in 2 ms robot cycles (half-speed loopback)
+            s = k * 0.002
+            rig.step(q0 + away * (s * s / 2 if s < 1.0 else s - 0.5), np.zeros(6), 0.002)
+            forces.append(rig.latest().wrench_true[3:])
+            times.append(rig.latest().sim_time)
+        steps = np.linalg.norm(np.diff(forces, axis=0), axis=1)
+        assert steps.max() < 0.01, f"{steps.max():.3f} N at t = {times[int(steps.argmax())]}"
+        grid = rig.scenario.plant.time_step
+        assert times[-1] == round(start / grid + 2500) * grid  # exactly, not within a tolerance
+
+
 def test_dry_run_egm_and_netft_on_loopback_follow_the_rig_and_see_the_push():
     rig = SimulatedRig(_box_scenario(noise=False))
     netft = robot = station = None

@@ -480,7 +480,7 @@ def _run_trial(td, hw, simulator: Simulator, check: ReadyCheck, progress) -> Har
     _start_from(td, context, np.asarray(td.session.feedback().q, dtype=float))
     watchdog = _Watchdog(td, hw)
     simulator.set_monitor(watchdog)
-    pacer = _RealTimePacer(hw.hardware.egm_period_s, hw.time_scale)
+    pacer = _RealTimePacer(pacing_period(hw.hardware), hw.time_scale)
     ctrl_context = td.controller.GetMyContextFromRoot(context)
     t0 = context.get_time()
     start = time.perf_counter()
@@ -504,21 +504,39 @@ def _run_trial(td, hw, simulator: Simulator, check: ReadyCheck, progress) -> Har
     except Exception as e:  # noqa: BLE001 - any failure must end stopped and reported
         stop_reason = f"stopped by an error: {type(e).__name__}: {str(e).splitlines()[0]}"
     wall = time.perf_counter() - start
-    return _collect(td, hw, context, check, stop_reason, t, wall)
+    return _collect(td, hw, context, check, stop_reason, t, wall, pacer)
+
+
+def pacing_period(config: HardwareStationConfig) -> float:
+    """Diagram seconds per paced AdvanceTo: the shortest sampling period of the station.
+
+    One AdvanceTo computes its whole interval at once, at the wall time it starts, so every
+    sample event inside it reads the drivers' newest data of that moment. Paced per EGM
+    period (4 ms), the second Net F/T sample (2 ms) of each interval was the same record
+    as the first, labelled 2 ms later: measured on the loopback trial, 27 % of the logged
+    F/T rows were such repeats, and duplicating every other sample of a pure-simulation
+    log moves its z_c by -1.5 % or +1.0 % (depending on which of each pair is kept) and
+    the friction lever from 9.6 mm to 1.5 or 17.9 mm: the estimator takes every row for an
+    independent reading of its own instant. Paced per sample period, each sample is taken
+    at its own wall time, from the newest record.
+    """
+    return min(config.egm_period_s, config.ft_period_s)
 
 
 class _RealTimePacer:
-    """Keeps the diagram's clock on the wall clock, one EGM period at a time, WITHOUT
-    catching up. Drake's set_target_realtime_rate would, after a stall of this process (the
-    GIL, a busy machine), simulate the missed time as fast as it can: the targets of that
-    interval would reach the robot in one burst, a jerk the F/T shows as a spike large
-    enough to look like contact. Here a stall only delays the diagram's clock."""
+    """Keeps the diagram's clock on the wall clock, one period (pacing_period) at a time,
+    WITHOUT catching up. Drake's set_target_realtime_rate would, after a stall of this
+    process (the GIL, a busy machine), simulate the missed time as fast as it can: the
+    targets of that interval would reach the robot in one burst, a jerk the F/T shows as
+    a spike large enough to look like contact, and the samples of that interval would all
+    read the same records. Here a stall only delays the diagram's clock."""
 
     def __init__(self, period: float, time_scale: float = 1.0):
         self.period = period  # diagram seconds per AdvanceTo
         self._wall_period = period / time_scale
         self._next = time.perf_counter() + self._wall_period
         self.stalls = 0  # periods that ended late
+        self.behind_s = 0.0  # wall seconds the diagram's clock lost to them
 
     def wait(self) -> None:
         now = time.perf_counter()
@@ -527,6 +545,7 @@ class _RealTimePacer:
             self._next += self._wall_period
         else:
             self.stalls += 1
+            self.behind_s += now - self._next
             self._next = now + self._wall_period
 
 
@@ -535,7 +554,7 @@ def _egm_reason(td: HardwareTrialDiagram) -> str:
     return "" if status.fault.value == "none" else f"EGM fault {status.fault.value}"
 
 
-def _collect(td, hw, context, check, stop_reason: str, t_end: float, wall: float):
+def _collect(td, hw, context, check, stop_reason: str, t_end: float, wall: float, pacer):
     out = collect_outcome(
         td.estimator, td.controller, td.safety, context, t_end, hw.max_trial_s, stop_reason
     )
@@ -554,15 +573,32 @@ def _collect(td, hw, context, check, stop_reason: str, t_end: float, wall: float
         fault=out.fault,
         sim_s=float(t_end),
         wall_s=wall,
-        link=_link_counters(td),
+        link=_link_counters(td, pacer, out.trial.force),
     )
 
 
-def _link_counters(td: HardwareTrialDiagram) -> dict:
+def repeated_rows(force: np.ndarray) -> int:
+    """Logged F/T rows identical to the row before: samples that found no new record
+    (each record of a live stream carries fresh noise, so an exact repeat is a reused one).
+    A lower bound: a reused record is rotated into W with the joints of its own sample, so
+    it repeats exactly only when the joints did not change either (within one EGM cycle)."""
+    return int(np.all(np.diff(force, axis=0) == 0.0, axis=1).sum()) if len(force) > 1 else 0
+
+
+def _link_counters(td: HardwareTrialDiagram, pacer: _RealTimePacer, force: np.ndarray) -> dict:
     status = td.session.status()
     out = {
         "egm": {**dataclasses.asdict(status.counters), **dataclasses.asdict(status.sequence)},
-        "netft": dataclasses.asdict(td.netft.sequence_counts()),
+        "netft": {
+            **dataclasses.asdict(td.netft.sequence_counts()),
+            "repeated_samples": repeated_rows(force),
+            "samples": len(force),
+        },
+        "pacing": {
+            "period_s": pacer.period,
+            "late_periods": pacer.stalls,
+            "behind_s": pacer.behind_s,
+        },
     }
     if isinstance(td.tilt, UdpTiltSource):
         counts = td.tilt.receiver.counts()

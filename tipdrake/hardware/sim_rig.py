@@ -35,9 +35,10 @@ Why it is built this way:
   time it really took. Without it the whole stalled motion lands in one 4 ms ramp: a jerk
   that the tool's inertia turns into a newton-sized F/T spike, which the estimator takes for
   contact. A gap longer than MAX_PAUSE_S (motors off, a debugger) is a pause, not a stall,
-  and is not caught up. `time_scale` < 1 runs the plant slower than the wall clock (0.5:
-  half speed) for loopback tests on a machine too busy to simulate in real time; the PC
-  side must then run its diagram at the same rate (HardwareScenario.time_scale).
+  and is not caught up. Every AdvanceTo goes to an exact multiple of the plant time step
+  (`_advance_one_plant_step` says why). `time_scale` < 1 runs the plant slower than the
+  wall clock (0.5: half speed) for loopback tests on a machine too busy to simulate in real
+  time; the PC side must then run its diagram at the same rate (HardwareScenario.time_scale).
 - The PC and the robot run on separate clocks, so the targets the robot picks up advance
   unevenly (one cycle none, the next two cycles' worth); a real IRB120 smooths that with its
   EGM reference filter (RAPID's \\LpFilter) and its servo bandwidth. The station's in-plant
@@ -195,6 +196,7 @@ class SimulatedRig:
         self._realtime = realtime
         self._time_scale = time_scale
         self._wall_anchor: tuple[float, float] | None = None  # (wall, plant) time at a step
+        self._plant_steps = 0  # plant steps taken: the clock is this x time_step, exactly
         self._sag = self._settle(settle_s)  # added to every reference (module docstring)
         self._reading = self._read_outputs()
 
@@ -225,18 +227,16 @@ class SimulatedRig:
             # Whole plant steps: an input change between the plant's sample instants would
             # reach its position interpolator as a one-step velocity spike (a jolt in the F/T).
             substeps = max(1, round(self._advance_for(dt, t0) / self._plant_step))
-            advance = substeps * self._plant_step
             q_from = self._q_ref
             for k in range(1, substeps + 1):
-                fraction = k / substeps
-                q = self._filter(q_from + fraction * (q_ref - q_from)) + self._sag
+                q = self._filter(q_from + (k / substeps) * (q_ref - q_from)) + self._sag
                 self._position_input.FixValue(self._context, q)
-                self._simulator.AdvanceTo(t0 + fraction * advance)
+                self._advance_one_plant_step()
             self._q_ref = q_ref
             reading = self._read_outputs()
         with self._reading_lock:
             self._reading = reading
-            self._timer.record(time.perf_counter() - start, advance)
+            self._timer.record(time.perf_counter() - start, substeps * self._plant_step)
             listeners = tuple(self._listeners)
         for listener in listeners:
             listener(reading)
@@ -316,14 +316,31 @@ class SimulatedRig:
             return nominal
         return min(max(behind, nominal), max(nominal, MAX_CATCH_UP_S))
 
+    def _advance_one_plant_step(self) -> None:
+        """AdvanceTo the next plant sample instant, computed as (whole steps) x time_step.
+
+        Why not t0 + dt: the sum drifts off the samples' grid by a few ulps over thousands of
+        steps. The station's samplers (plant, position interpolator, F/T) fire at
+        k x period; an AdvanceTo that ends just PAST such an instant handles that sample
+        with the input of the step just finished, one that ends on or just before it, with
+        the next step's input. Where the drift changes sign the station skips or repeats
+        one reference sample: a desired-velocity jump that held the wrist F/T off by
+        0.4-1.8 N for up to 80 ms (measured: a false contact during the approach in 2 of
+        16 loopback trials). Exact grid times keep every sample on the same side."""
+        self._plant_steps += 1
+        self._simulator.AdvanceTo(self._plant_steps * self._plant_step)
+
     def _settle(self, settle_s: float) -> np.ndarray:
         """Hold q0, measure the sag, hold q0 + sag; returns the sag (rad)."""
         self._position_input.FixValue(self._context, self._q_ref)
         self._simulator.Initialize()
-        self._simulator.AdvanceTo(settle_s)
+        steps = max(1, round(settle_s / self._plant_step))
+        for _ in range(steps):
+            self._advance_one_plant_step()
         sag = self._q_ref - self._outputs["irb120.position_measured"].Eval(self._context)
         self._position_input.FixValue(self._context, self._q_ref + sag)
-        self._simulator.AdvanceTo(2 * settle_s)
+        for _ in range(steps):
+            self._advance_one_plant_step()
         return sag
 
     def _read_outputs(self) -> RigReading:
