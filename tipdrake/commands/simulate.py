@@ -46,9 +46,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--tilt",
         choices=("truth", "vision"),
-        default="truth",
-        help="tilt from the object's pose with tag noise (truth, default) or from "
-        "rendered AprilTag images (vision)",
+        default="vision",
+        help="tilt from AprilTag detection on the simulated 30 fps camera (vision, default) "
+        "or from the object's pose with the tag noise model (truth: no rendering, faster)",
     )
     p.add_argument(
         "--scenario",
