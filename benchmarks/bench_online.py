@@ -24,12 +24,16 @@ def main() -> None:
         for i in range(len(trial)):
             est.add_sample(trial.t[i], trial.force[i], trial.p[i], theta[i], fresh[i])
         best.append((time.perf_counter() - t0) / len(trial) * 1e6)
-    print(f"OnlineEstimator.add_sample: {min(best):.1f} us per sample "
-          f"({len(trial)} samples; retract triggered at t = {est.retract_time:.2f} s)")
+    print(
+        f"OnlineEstimator.add_sample: {min(best):.1f} us per sample "
+        f"({len(trial)} samples; retract triggered at t = {est.retract_time:.2f} s)"
+    )
     t0 = time.perf_counter()
     fit = est.full_fit()
-    print(f"full fit on the online log: {(time.perf_counter() - t0) * 1e3:.1f} ms, "
-          f"status {fit.status}")
+    print(
+        f"full fit on the online log: {(time.perf_counter() - t0) * 1e3:.1f} ms, "
+        f"status {fit.status}"
+    )
     _bench_system(trial)
 
 
@@ -42,11 +46,17 @@ def _bench_system(trial) -> None:
     from tipdrake.systems.online_estimator import OnlineTipEstimator
 
     builder = DiagramBuilder()
-    est = builder.AddSystem(OnlineTipEstimator(trial.meta.geometry(), trial.meta,
-                                               OnlineConfig(eta=0.1)))
-    values = {"ft_sensor.wrench": np.r_[0, 0, 0, 0, 0, -1.0], "fingertip.position": trial.p[0],
-              "sensor.rotation": np.eye(3).reshape(9), "theta": [0.01], "tag_visible": [1.0],
-              "phase": [2.0]}
+    est = builder.AddSystem(
+        OnlineTipEstimator(trial.meta.geometry(), trial.meta, OnlineConfig(eta=0.1))
+    )
+    values = {
+        "ft_sensor.wrench": np.r_[0, 0, 0, 0, 0, -1.0],
+        "fingertip.position": trial.p[0],
+        "sensor.rotation": np.eye(3).reshape(9),
+        "theta": [0.01],
+        "tag_visible": [1.0],
+        "phase": [2.0],
+    }
     for name, value in values.items():
         src = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
         builder.Connect(src.get_output_port(), est.GetInputPort(name))
@@ -55,8 +65,10 @@ def _bench_system(trial) -> None:
     t0 = time.perf_counter()
     sim.AdvanceTo(10.0)
     per = (time.perf_counter() - t0) / 5000 * 1e6
-    print(f"OnlineTipEstimator periodic update in a diagram: {per:.1f} us per sample "
-          "(includes the simulator's event dispatch and six port evaluations)")
+    print(
+        f"OnlineTipEstimator periodic update in a diagram: {per:.1f} us per sample "
+        "(includes the simulator's event dispatch and six port evaluations)"
+    )
 
 
 if __name__ == "__main__":
