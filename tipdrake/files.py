@@ -32,3 +32,22 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     with atomic_output(path) as tmp:
         tmp.write_text(text, newline="")
+
+
+def prepare_output_dir(path: str | os.PathLike, flag: str = "--out") -> Path:
+    """Create an output directory before any long work (a simulation, a robot's motion), so
+    a path that cannot be written fails at once with one line, not after the run.
+
+    Raises UsageError naming the flag; an existing directory is fine (files are replaced)."""
+    from tipdrake.errors import UsageError
+
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{flag} {out}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test.", delete=True)
+        probe.close()
+    except OSError as e:
+        raise UsageError(f"{flag} {out}: cannot write there ({e.strerror or e})") from None
+    return out

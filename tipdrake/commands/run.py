@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from tipdrake.errors import UsageError
+from tipdrake.files import prepare_output_dir
 from tipdrake.progress import progress_line
 
 
@@ -45,9 +46,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--scenario {args.scenario}: file not found")
     if args.eta is not None and not 0.0 < args.eta < 1.0:
         raise UsageError(f"--eta {args.eta}: must be between 0 and 1 (exclusive)")
-    out_dir = Path(args.out) if args.out else None
-    if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
-        raise UsageError(f"--out {out_dir}: exists and is not a directory")
+    out_dir = prepare_output_dir(args.out) if args.out else None
 
     from tipdrake.hardware.run import LoadHardwareScenario, run_hardware
 
