@@ -396,9 +396,7 @@ def run_trial(
             break
     wall = time.perf_counter() - start
     result = _collect(td, simulator, config, t, wall)
-    # A process camera's worker would otherwise live until the interpreter exits (pydrake
-    # keeps the diagram alive): the trial is over, so the simulator is not advanced again.
-    CloseProcessCameras(td.diagram)
+    CloseProcessCameras(td.diagram)  # or its worker lives on: pydrake keeps the diagram
     return result, td, simulator
 
 
