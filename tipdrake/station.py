@@ -170,10 +170,17 @@ class CameraConfig:
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
+    # SAP softens any contact stiffer than its time step resolves (the near-rigid regime,
+    # threshold 1 by default). The table (E 1e10) is such a contact: softened, its support
+    # under the pivot edge sank inside the edge, a load-dependent lever that cost the box
+    # -0.9 % in mass and -1.5 % in z_c (noiseless, eta 0.65, 1 ms step; monitor -1.7 %).
+    # At 0.3 the box and monitor fit within 0.3 % and 0.45 %. 0.1 is as accurate, but a
+    # rigid mesh dropped on a table of friction 0.1 then skids about for seconds.
     return MultibodyPlantConfig(
         time_step=1e-3,
         contact_model="hydroelastic_with_fallback",
         discrete_contact_approximation="sap",
+        sap_near_rigid_threshold=0.3,
     )
 
 

@@ -26,7 +26,7 @@ plant:
   stiction_tolerance: 0.0001
   contact_model: hydroelastic_with_fallback
   discrete_contact_approximation: sap
-  sap_near_rigid_threshold: 1.0
+  sap_near_rigid_threshold: 0.3
   contact_surface_representation: polygon
   adjacent_bodies_collision_filters: true
 ft_sensor:
