@@ -4,6 +4,7 @@ import copy
 
 import numpy as np
 import pytest
+from scipy.integrate import cumulative_trapezoid
 
 from tipdrake.estimation.estimate import estimate
 from tipdrake.noise import TiltNoiseConfig
@@ -190,3 +191,22 @@ def test_logged_tilt_age_removes_the_camera_latency_from_the_estimate():
     assert slow.z_c == pytest.approx(fast.z_c, rel=5e-4)
     undated = fit(0.15, False)
     assert abs(undated.mass / fast.mass - 1) > 4 * abs(slow.mass / fast.mass - 1)
+
+
+def test_tool_inertia_out_of_contact_stays_out_of_the_force_baseline():
+    """Out of contact the F/T still reads the tool's inertia (m_tool a) while the arm moves.
+    A move after the retract must not enter the bias/drift baseline: those samples are left
+    out by the fingertip's acceleration. Without that, this one-signed 16 mN pulse shifted
+    the mass by +0.11 % on every seed (leaving samples out costs a few 0.01 % of scatter)."""
+    shifts = []
+    for seed in range(6):
+        trial = make_trial(BOX, SyntheticConfig(eta=0.5, hold_s=2.0), seed=seed)
+        t, u = trial.t, trial.meta.geometry().push_direction
+        phase = (t - (t[-1] - 1.5)) / 0.5
+        a = np.where((phase > 0) & (phase < 1), 0.05 * np.sin(np.pi * np.clip(phase, 0, 1)), 0)
+        travel = cumulative_trapezoid(cumulative_trapezoid(a, t, initial=0.0), t, initial=0.0)
+        moved = copy.deepcopy(trial)
+        moved.p = trial.p - np.outer(travel, u)  # the finger moves off, away from the object
+        moved.force = trial.force - np.outer(0.32 * a, u)  # what a 0.32 kg tool adds
+        shifts.append(estimate(moved).combined.mass / estimate(trial).combined.mass - 1)
+    assert abs(np.mean(shifts)) < 4e-4

@@ -5,7 +5,7 @@ push/retract split is the fingertip's motion reversal along the push direction, 
 tipping part of each phase is bounded by the force peaks (before the push peak the contact
 is still loading at theta ~ 0; after the retract peak the object rests and the finger
 unloads). The force baseline (bias + drift left after the tare) is fitted on the samples
-out of contact, before and after, and removed.
+out of contact, before and after, where the fingertip does not accelerate, and removed.
 """
 
 from __future__ import annotations
@@ -14,8 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
+from scipy.signal import savgol_filter
 
 _MAD_TO_SD = 1.4826
+# Out of contact the sensor still reads the tool's inertia, m_tool * a: 0.32 kg (the
+# simulated sensor body and finger) at the MPC's 0.05 m/s^2 is 16 mN, a bias the baseline
+# must not take in. Below this the inertial force is a few mN for any tool of < 1 kg.
+STEADY_ACCEL = 0.005  # m/s^2
 
 
 def robust_sd(x: np.ndarray) -> float:
@@ -108,9 +113,12 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
     margin = _smoothing_window(t, 0.1)
     free = np.ones(n, bool)
     free[max(0, run[0] - margin) : min(n, run[1] + margin)] = False
+    min_free = _smoothing_window(t, 0.2)
+    steady = _steady(t, p, min_free)
+    if (free & steady).sum() >= min_free:
+        free &= steady
     before = free & (np.arange(n) < run[0])
     after = free & (np.arange(n) >= run[1])
-    min_free = _smoothing_window(t, 0.2)
     baseline, se, source = _fit_baseline(t, force, before, after, min_free)
     corrected = force - baseline
     again = contact_mask(t, corrected, baseline=np.zeros(3), noise_sd=noise)
@@ -145,6 +153,16 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
         baseline_se=se,
         baseline_from=source,
     )
+
+
+def _steady(t: np.ndarray, p: np.ndarray, window: int) -> np.ndarray:
+    """Samples where the fingertip's acceleration (Savitzky-Golay over `window` samples)
+    stays below STEADY_ACCEL: there the sensor reads no inertial force of the tool."""
+    if len(t) <= window:
+        return np.ones(len(t), bool)
+    dt = (t[-1] - t[0]) / (len(t) - 1)
+    a = savgol_filter(p, window, 2, deriv=2, delta=dt, axis=0, mode="nearest")
+    return np.linalg.norm(a, axis=1) <= STEADY_ACCEL
 
 
 def _fit_baseline(t, force, before, after, min_free):
