@@ -1,6 +1,7 @@
 """The sweep runner and `tipdrake reproduce`: planning, progress, bad input, and one real
 two-run sweep (box at eta 0.65, MPC and constant, through the spawn process pool)."""
 
+import dataclasses
 import io
 
 import pytest
@@ -8,6 +9,8 @@ import pytest
 from tipdrake import paper
 from tipdrake.cli import main as cli_main
 from tipdrake.estimation.estimate import estimate
+from tipdrake.experiments import TrialConfig, ideal_sensors
+from tipdrake.noise import TiltNoiseConfig, WrenchNoiseConfig
 from tipdrake.reproduce.results import read_results
 from tipdrake.reproduce.sweep import ProgressBar, RunSpec, plan, run_one
 from tipdrake.trial import read_trial
@@ -25,6 +28,20 @@ def test_plan_quick_and_full():
     assert all("." not in s.name for s in full)  # a dot would read as the log's suffix
     assert full[0].object == "monitor" and full[0].controller == "constant"  # longest first
     assert len(plan(True, objects=["heart"], etas=[0.5], seeds=2)) == 2
+    ideal = plan(True, objects=["box"], etas=[0.5], noiseless=True)
+    assert all(s.noiseless and s.name.endswith("_ideal") for s in ideal)
+
+
+def test_ideal_sensors_zero_every_random_error_and_leave_the_config_alone():
+    config = TrialConfig()
+    ideal = ideal_sensors(config)
+    noise = ideal.scenario.ft_sensor.noise_config()
+    assert all(getattr(noise, f.name) == 0.0 for f in dataclasses.fields(WrenchNoiseConfig))
+    tilt = ideal.tilt_noise
+    assert (tilt.sd_deg, tilt.zero_offset_deg, tilt.drop_prob, tilt.flip_prob) == (0, 0, 0, 0)
+    assert tilt.rate_hz == config.tilt_noise.rate_hz  # only errors go, not the frame rate
+    assert config.scenario.ft_sensor.noise_config() == WrenchNoiseConfig()
+    assert config.tilt_noise == TiltNoiseConfig()
 
 
 def test_progress_bar_plain_lines_and_tty_redraw():

@@ -42,7 +42,7 @@ from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.estimation.estimate import Estimate, estimate
 from tipdrake.estimation.online import OnlineConfig
 from tipdrake.mechanics import OnsetVerdict, PivotGeometry, onset_verdict
-from tipdrake.noise import TiltNoiseConfig
+from tipdrake.noise import TiltNoiseConfig, WrenchNoiseConfig
 from tipdrake.station import (
     FINGERTIP_RADIUS,
     SENSOR_FRAME,
@@ -78,6 +78,20 @@ class TrialConfig:
     freeze_wrench_at: float | None = None  # fault injection: the F/T stream freezes then
     diffik_period_s: float = 0.004
     command_filter_s: float = 0.01
+
+
+def ideal_sensors(config: TrialConfig) -> TrialConfig:
+    """The same trial with error-free sensors: no F/T noise, bias or drift, and no tilt
+    noise, zero offset, dropped or flipped frames (the tilt keeps its frame rate). What is
+    left in the estimate is the simulation's and the method's own systematic error, which a
+    few noisy seeds cannot resolve (benchmarks/bench_closed_loop.py --noiseless)."""
+    scenario = copy.deepcopy(config.scenario)
+    for f in dataclasses.fields(WrenchNoiseConfig):
+        setattr(scenario.ft_sensor.noise, f.name, 0.0)
+    tilt = dataclasses.replace(
+        config.tilt_noise, sd_deg=0.0, zero_offset_deg=0.0, drop_prob=0.0, flip_prob=0.0
+    )
+    return dataclasses.replace(config, scenario=scenario, tilt_noise=tilt)
 
 
 @dataclass

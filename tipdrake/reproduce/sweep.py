@@ -39,13 +39,15 @@ class RunSpec:
     eta: float
     controller: str = "mpc"
     seed: int = 0
+    noiseless: bool = False  # ideal sensors (tipdrake.experiments.ideal_sensors)
 
     @property
     def name(self) -> str:
         """File stem of its trial log, without dots (a dot would read as a suffix):
-        box_eta0p1_mpc_s0."""
+        box_eta0p1_mpc_s0 (box_eta0p1_mpc_s0_ideal without sensor noise)."""
         eta = f"{self.eta:g}".replace(".", "p")
-        return f"{self.object}_eta{eta}_{self.controller}_s{self.seed}"
+        ideal = "_ideal" if self.noiseless else ""
+        return f"{self.object}_eta{eta}_{self.controller}_s{self.seed}{ideal}"
 
 
 def plan(
@@ -53,13 +55,14 @@ def plan(
     objects: Sequence[str] = paper.OBJECTS,
     etas: Sequence[float] = paper.ETAS,
     seeds: int | None = None,
+    noiseless: bool = False,
 ) -> list[RunSpec]:
     """The runs of a sweep, longest expected first (so the pool's tail is short).
 
     quick: one seed, MPC for every object x eta, plus the constant-speed (paper) controller
     on the box at the paper's Table I eta (0.1) for the MPC vs constant comparison (or at the
     first eta given, when 0.1 is not among them). Full: `seeds` seeds (default FULL_SEEDS)
-    and both controllers everywhere.
+    and both controllers everywhere. noiseless: every run with ideal sensors.
     """
     n_seeds = seeds if seeds is not None else (1 if quick else FULL_SEEDS)
     etas = [float(e) for e in etas]
@@ -69,7 +72,7 @@ def plan(
         return controller == "mpc" or not quick or (obj == "box" and eta == pair_eta)
 
     runs = [
-        RunSpec(o, e, c, s)
+        RunSpec(o, e, c, s, noiseless)
         for o in objects
         for e in etas
         for s in range(n_seeds)
@@ -101,13 +104,15 @@ def run_one(spec: RunSpec, trials_dir: str | None = None, progress_queue=None) -
     """
     row = empty_row(spec.object, spec.eta, spec.controller, spec.seed)
     try:
-        from tipdrake.experiments import TrialConfig, run_trial
+        from tipdrake.experiments import TrialConfig, ideal_sensors, run_trial
         from tipdrake.station import LoadScenario
 
         scenario = LoadScenario(str(scenario_path(spec.object)))
         config = TrialConfig(
             scenario=scenario, eta=spec.eta, controller=spec.controller, seed=spec.seed
         )
+        if spec.noiseless:
+            config = ideal_sensors(config)
 
         def report(t: float, phase: str) -> None:
             if progress_queue is not None:
