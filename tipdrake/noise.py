@@ -42,6 +42,7 @@ class WrenchNoise:
         self.drift_rate = np.concatenate([np.zeros(3), rng.uniform(-c.drift, c.drift, 3)])
         self._wander_w = 2 * np.pi / rng.uniform(20.0, 60.0, 3)
         self._wander_phase = rng.uniform(0, 2 * np.pi, 3)
+        self._sd = np.array([c.torque_sd] * 3 + [c.force_sd] * 3)
 
     def systematic(self, t: np.ndarray | float) -> np.ndarray:
         """Bias + drift at time(s) t: shape (6,) or (len(t), 6)."""
@@ -54,10 +55,17 @@ class WrenchNoise:
 
     def sample(self, t: np.ndarray | float) -> np.ndarray:
         """Total error at time(s) t: systematic part plus fresh white noise."""
+        if np.ndim(t) == 0:
+            return self._sample_one(float(t))
         sys_part = self.systematic(t)
-        c = self.config
-        sd = np.array([c.torque_sd] * 3 + [c.force_sd] * 3)
-        return sys_part + self._rng.standard_normal(sys_part.shape) * sd
+        return sys_part + self._rng.standard_normal(sys_part.shape) * self._sd
+
+    def _sample_one(self, t: float) -> np.ndarray:
+        """sample() at one time, the same numbers and random draws without the broadcasting
+        (the simulated sensor calls it at every 2 ms sample)."""
+        out = self.bias + self.drift_rate * t
+        out[3:] += self.config.drift_wander * np.sin(self._wander_w * t + self._wander_phase)
+        return out + self._rng.standard_normal(6) * self._sd
 
 
 @dataclass
