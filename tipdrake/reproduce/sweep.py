@@ -159,8 +159,10 @@ class ProgressBar:
         if self.tty:
             self._draw()
 
-    def finish_run(self, row: Row) -> None:
-        name = RunSpec(row["object"], row["eta"], row["controller"], row["seed"]).name
+    def finish_run(self, row: Row, name: str | None = None) -> None:
+        """One run ended; `name` is its RunSpec's (rebuilt from the row when not given)."""
+        if name is None:
+            name = RunSpec(row["object"], row["eta"], row["controller"], row["seed"]).name
         self.running.pop(name, None)
         self.done += 1
         self.failed += row["status"] != "ok"
@@ -226,9 +228,10 @@ def run_sweep(
                     )
                     _drain(progress, bar)
                     for future in finished:
-                        row = _row_of(future, specs[futures[future]])
+                        spec = specs[futures[future]]
+                        row = _row_of(future, spec)
                         rows[futures[future]] = row
-                        bar.finish_run(row)
+                        bar.finish_run(row, spec.name)
                         if on_done is not None:
                             on_done([rows[i] for i in sorted(rows)])
                     bar.tick()
