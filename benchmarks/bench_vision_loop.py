@@ -30,7 +30,11 @@ from pydrake.systems.analysis import Simulator
 from tipdrake.experiments import TrialConfig, run_trial
 from tipdrake.objects import models_dir
 from tipdrake.station import LoadScenario, MakeStation
-from tipdrake.systems.parallel_camera import CloseProcessCameras, WorkerStats
+from tipdrake.systems.parallel_camera import (
+    CloseProcessCameras,
+    InlineCameraScene,
+    WorkerStats,
+)
 from tipdrake.systems.tag_tilt import TagTilt
 
 
@@ -137,22 +141,14 @@ def _station_alone(scenario_path: str, renderer: str | None, duration: float = 3
 
 def _inline_render_cost(scenario_path: str, repeats: int = 20) -> tuple[float, float]:
     """Mean (wall, cpu) s of one inline colour render of camera0 at a changed state."""
-    scenario = LoadScenario(scenario_path)
-    scenario.camera.enabled = True
-    scenario.camera.renderer = "inline"
-    station = MakeStation(scenario)
-    context = station.CreateDefaultContext()
-    sensor = station.GetSubsystemByName("camera0")
-    sensor_context = sensor.GetMyContextFromRoot(context)
-    plant = station.GetSubsystemByName("plant")
-    plant_context = plant.GetMyMutableContextFromRoot(context)
+    scene = InlineCameraScene.build(LoadScenario(scenario_path))
     walls, cpus = [], []
     for i in range(repeats + 3):  # the first renders warm up VTK
-        q = plant.GetPositions(plant_context)
+        q = scene.plant.GetPositions(scene.plant_context)
         q[0] += 1e-6  # a new state: the cached image is invalid
-        plant.SetPositions(plant_context, q)
+        scene.plant.SetPositions(scene.plant_context, q)
         wall, cpu = time.perf_counter(), time.process_time()
-        sensor.color_image_output_port().Eval(sensor_context)
+        scene.render()
         if i >= 3:
             walls.append(time.perf_counter() - wall)
             cpus.append(time.process_time() - cpu)

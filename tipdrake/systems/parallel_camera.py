@@ -72,6 +72,46 @@ class WorkerStats:
     blocked_wall_s: float = 0.0
 
 
+@dataclass
+class InlineCameraScene:
+    """A scenario's station with camera0 rendered inline, and the contexts to render it at
+    any plant state: what the render worker draws with, and what benchmarks time."""
+
+    station: object  # Diagram
+    plant: object  # MultibodyPlant
+    plant_context: object
+    sensor: object  # RgbdSensor camera0
+    sensor_context: object
+
+    @classmethod
+    def build(cls, scenario: Scenario) -> InlineCameraScene:
+        """From a copy of `scenario` with the camera enabled and rendered inline."""
+        import copy
+
+        from tipdrake.station import MakeStation
+
+        scenario = copy.deepcopy(scenario)
+        scenario.camera.enabled = True
+        scenario.camera.renderer = "inline"
+        station = MakeStation(scenario)
+        context = station.CreateDefaultContext()
+        plant = station.GetSubsystemByName("plant")
+        sensor = station.GetSubsystemByName("camera0")
+        return cls(
+            station,
+            plant,
+            plant.GetMyMutableContextFromRoot(context),
+            sensor,
+            sensor.GetMyContextFromRoot(context),
+        )
+
+    def render(self, q: np.ndarray | None = None) -> ImageRgba8U:
+        """camera0's colour image at plant positions q (the current ones if None)."""
+        if q is not None:
+            self.plant.SetPositions(self.plant_context, q)
+        return self.sensor.color_image_output_port().Eval(self.sensor_context)
+
+
 def _render_loop(conn: Connection) -> None:
     """Worker body: build the scene once, then render positions on request.
 
@@ -87,25 +127,17 @@ def _render_loop(conn: Connection) -> None:
         _, scenario_yaml, shm_name = conn.recv()
         from pydrake.common.yaml import yaml_load_typed
 
-        from tipdrake.station import MakeStation, Scenario
+        from tipdrake.station import Scenario
 
         scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
-        scenario.camera.enabled = True
-        scenario.camera.renderer = "inline"
-        station = MakeStation(scenario)
-        context = station.CreateDefaultContext()
-        plant = station.GetSubsystemByName("plant")
-        plant_context = plant.GetMyMutableContextFromRoot(context)
-        sensor = station.GetSubsystemByName("camera0")
-        sensor_context = sensor.GetMyContextFromRoot(context)
-        color = sensor.color_image_output_port()
+        scene = InlineCameraScene.build(scenario)
         shm = shared_memory.SharedMemory(name=shm_name)
         # Python < 3.13 registers an attached segment with this process's resource tracker,
         # which would unlink it when the worker exits: the parent owns it.
         resource_tracker.unregister(shm._name, "shared_memory")
         shape = (scenario.camera.height, scenario.camera.width, _CHANNELS)
         buffer = np.ndarray(shape, dtype=np.uint8, buffer=shm.buf)
-        color.Eval(sensor_context)  # the first render initialises VTK: part of start-up
+        scene.render()  # the first render initialises VTK: part of start-up
         conn.send(("ready", time.perf_counter() - wall))
         while True:
             message = conn.recv()
@@ -113,8 +145,7 @@ def _render_loop(conn: Connection) -> None:
                 break
             _, key, q = message
             cpu = time.process_time()
-            plant.SetPositions(plant_context, q)
-            buffer[...] = color.Eval(sensor_context).data
+            buffer[...] = scene.render(q).data
             conn.send(("done", key, time.process_time() - cpu))
     except (EOFError, KeyboardInterrupt):
         pass  # the parent went away: nothing left to render for
