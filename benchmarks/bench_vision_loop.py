@@ -12,7 +12,12 @@ moved off it, so "sim cpu" bounds the real-time factor when the two cores are fr
 shared machine the wall figures move with the load; compare CPU figures across runs.
 
 Per camera frame it prints the colour render's cost inline, the worker's render cost, how
-long the simulation was blocked waiting for the worker, and TagTilt's update.
+long the simulation was blocked waiting for the worker, and TagTilt's update, and the same
+renderer's cost for an empty scene at the same resolution (what a frame costs before there
+is anything to draw: clearing and reading back the pixels).
+
+Last, the CPU budget: CPU seconds that one simulated second needs (the loop without a camera,
+the plant alone, rendering at rate_hz) against what the machine's cores give at 2x real time.
 
 Usage: python benchmarks/bench_vision_loop.py [--eta 0.5] [--object box]
 """
@@ -69,11 +74,14 @@ class _Meter:
         end = os.times()
         self.wall = time.perf_counter() - self._wall
         self.cpu = end.user + end.system - self._times.user - self._times.system
-        self.children = (
-            end.children_user
-            + end.children_system
-            - self._times.children_user
-            - self._times.children_system
+        self.children = max(
+            0.0,
+            (
+                end.children_user
+                + end.children_system
+                - self._times.children_user
+                - self._times.children_system
+            ),
         )
 
 
@@ -155,6 +163,37 @@ def _inline_render_cost(scenario_path: str, repeats: int = 20) -> tuple[float, f
     return float(np.mean(walls)), float(np.mean(cpus))
 
 
+def _empty_render_cost(width: int, height: int, fov_y: float, repeats: int = 20) -> float:
+    """Mean cpu s of one colour render by the station's renderer (RenderEngineVtk, default
+    parameters) of a scene with no geometry: the renderer's cost per frame before drawing."""
+    from pydrake.geometry import (
+        ClippingRange,
+        ColorRenderCamera,
+        MakeRenderEngineVtk,
+        RenderCameraCore,
+        RenderEngineVtkParams,
+        SceneGraph,
+    )
+    from pydrake.math import RigidTransform
+    from pydrake.systems.sensors import CameraInfo
+
+    scene_graph = SceneGraph()
+    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    context = scene_graph.CreateDefaultContext()
+    query = scene_graph.get_query_output_port().Eval(context)
+    core = RenderCameraCore(
+        "vtk", CameraInfo(width, height, fov_y), ClippingRange(0.05, 5.0), RigidTransform()
+    )
+    camera = ColorRenderCamera(core, False)
+    cpus = []
+    for i in range(repeats + 3):  # the first renders warm up VTK
+        cpu = time.process_time()
+        query.RenderColorImage(camera, scene_graph.world_frame_id(), RigidTransform([0, 0, i]))
+        if i >= 3:
+            cpus.append(time.process_time() - cpu)
+    return float(np.mean(cpus))
+
+
 def _worker_line(label: str, stats: WorkerStats) -> str:
     frames = max(stats.frames, 1)
     return (
@@ -197,7 +236,8 @@ def main() -> None:
             print(f"  vision ({renderer}) vs truth estimate: {ratios}")
 
     print("\nstation alone, arm holding (nudged), 3 s")
-    print(_station_alone(path, None).line("no camera"))
+    plant_alone = _station_alone(path, None)
+    print(plant_alone.line("no camera"))
     alone = {r: _station_alone(path, r) for r in ("inline", "process")}
     for renderer, run in alone.items():
         print(run.line(f"camera {renderer}"))
@@ -211,6 +251,23 @@ def main() -> None:
     print(
         f"  TagTilt update             {1e3 * clock.wall / frames:5.1f} wall / "
         f"{1e3 * clock.cpu / frames:5.1f} cpu ms ({clock.calls} updates, both vision trials)"
+    )
+    empty = _empty_render_cost(camera.width, camera.height, camera.fov_y)
+    print(f"  empty scene, same renderer {1e3 * empty:5.1f} cpu ms")
+
+    cores = len(os.sched_getaffinity(0))
+    loop, plant = truth.cpu / truth.sim, plant_alone.cpu / plant_alone.sim
+    render, floor = cpu * camera.rate_hz, empty * camera.rate_hz
+    tag = clock.cpu / max(clock.calls, 1) * camera.rate_hz
+    print(f"\nCPU budget, cpu s per simulated s ({cores} cores give {cores / 2:.2f} at 2x)")
+    print(f"  loop without a camera      {loop:5.2f}   (the plant alone {plant:5.2f})")
+    fps = f"{camera.rate_hz:g} fps"
+    print(f"  rendering at {fps:10s}    {render:5.2f}   (empty scene {floor:5.2f})")
+    print(f"  TagTilt at {fps:12s}    {tag:5.2f}")
+    print(
+        f"  vision loop needs          {loop + render + tag:5.2f}   (the plant and the render"
+        f" alone {plant + render:4.2f}, leaving {cores / 2 - plant - render:+5.2f} at 2x for"
+        f" the rest of the loop, which takes {loop - plant:4.2f})"
     )
 
 

@@ -4,6 +4,12 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
+from tipdrake.hardware.irb120_limits import (
+    JOINT_LOWER_RAD,
+    JOINT_MAX_SPEED_RAD_S,
+    JOINT_UPPER_RAD,
+    NUM_JOINTS,
+)
 from tipdrake.station import MakeArmPlant, Scenario
 
 # irb120.md: joint offset (parent -> child), axis, lower, upper, max speed.
@@ -76,6 +82,19 @@ def test_joint_limits_and_speeds(arm):
         assert joint.position_upper_limits()[0] == pytest.approx(upper)
         assert joint.velocity_upper_limits()[0] == pytest.approx(speed)
     assert plant.num_actuators() == 6
+
+
+def test_hardware_limits_match_the_model(arm):
+    """tipdrake.hardware keeps its own copy of the limits (the EGM side is Drake-free and
+    clamps every target to them): it must be the model's, joint by joint."""
+    plant, *_ = arm
+    joints = [plant.GetJointByName(f"joint_{i}") for i in range(1, NUM_JOINTS + 1)]
+    lower = [j.position_lower_limits()[0] for j in joints]
+    upper = [j.position_upper_limits()[0] for j in joints]
+    speed = [j.velocity_upper_limits()[0] for j in joints]
+    np.testing.assert_allclose(JOINT_LOWER_RAD, lower, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(JOINT_UPPER_RAD, upper, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(JOINT_MAX_SPEED_RAD_S, speed, rtol=0, atol=1e-9)
 
 
 def test_sensor_frame_and_tool_mass(arm):
