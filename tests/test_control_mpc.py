@@ -20,6 +20,7 @@ from tipdrake.control.push_1d import (
     mpc_policy,
     simulate_push,
 )
+from tipdrake.control.push_logic import Phase, PushConfig, PushLogic, PushState
 
 LIMITS = SpeedLimits()
 # The box of objects.md (truth), pushed 0.28 m above its pivot; 5 mm ball behind a face 2 d
@@ -56,12 +57,13 @@ def test_speed_reaches_the_cap_far_from_f_safe():
     plan = scheduler.solve(math.radians(2.0), LIMITS.v_max, G, MODEL, F_SAFE)
     assert plan.status == "ok"
     np.testing.assert_allclose(plan.v_plan, LIMITS.v_max, atol=TOL_V)
-    # From rest it ramps at a_max, then cruises at the cap (the smoothing rounds the corner).
+    # From rest it speeds up at a_speed_up (gentler than the braking bound) up to the cap
+    # (the smoothing rounds the corner).
     plan = SpeedScheduler(LIMITS).solve(math.radians(2.0), 0.0, G, MODEL, F_SAFE)
-    ramp = LIMITS.a_max * scheduler.dt * np.arange(1, 4)
-    np.testing.assert_allclose(plan.v_plan[:3], ramp, atol=TOL_V)
-    assert np.all(np.diff(plan.v_plan) >= -TOL_V)
-    np.testing.assert_allclose(plan.v_plan[5:], LIMITS.v_max, atol=2e-4)
+    assert LIMITS.a_speed_up < LIMITS.a_max
+    ramp = LIMITS.a_speed_up * scheduler.dt * np.arange(1, 10)
+    np.testing.assert_allclose(plan.v_plan[:9], ramp, atol=TOL_V)
+    np.testing.assert_allclose(plan.v_plan[9], LIMITS.v_max, atol=2e-4)
 
 
 def test_tipping_rate_bound_caps_the_speed_on_a_short_lever():
@@ -202,3 +204,37 @@ def test_a_biased_model_still_stops_close_to_the_trigger():
     policy = mpc_policy(scheduler, BOX, F_SAFE, BOX.force_model(z_c_error=-0.03))
     outcome = simulate_push(BOX, F_SAFE, policy, scheduler.dt, LIMITS.latency_s)
     assert math.degrees(outcome.overshoot) < 0.5
+
+
+def test_push_speed_is_piecewise_linear_between_re_plans():
+    """PushLogic spreads each re-plan's change of speed over the MPC period: constant
+    acceleration within a period (no ramp-at-the-bound-then-hold pulses, which the inertia
+    turns into torque ripple), speeding up at most at a_speed_up, braking at most at a_max."""
+    config = PushConfig(limits=LIMITS)
+    logic = PushLogic(config, G)
+    st = PushState(phase=Phase.PUSH, v=config.speed, s_contact=0.0, t_contact=0.0)
+    dt, t, samples = 0.004, 0.0, []
+    while st.phase == Phase.PUSH and t < 30.0:
+        theta = G * st.s
+        v_before = st.v
+        st = logic.step(
+            st,
+            t,
+            dt,
+            contact=True,
+            retract=BOX.force(theta) <= F_SAFE,
+            abort=False,
+            theta=theta,
+            model=MODEL,
+            f_safe=F_SAFE,
+        )
+        samples.append((st.next_mpc, (st.v - v_before) / dt))  # the solve behind this step
+        t += dt
+    assert st.phase == Phase.RETRACT
+    planned_by, a = (np.array(x) for x in zip(*samples[:-1], strict=True))
+    assert a.max() <= LIMITS.a_speed_up + 1e-9 and a.min() >= -LIMITS.a_max - 1e-9
+    assert a.max() > 0.5 * LIMITS.a_speed_up and a.min() < -0.5 * LIMITS.a_max  # it did both
+    for solve in np.unique(planned_by):
+        # Constant, but for the period's last step, which lands on the target.
+        within = a[planned_by == solve][:-1]
+        assert len(within) == 0 or np.ptp(within) < 1e-9, "the acceleration changes in a period"

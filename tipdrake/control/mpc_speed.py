@@ -74,7 +74,11 @@ class SpeedLimits:
 
     v_max: float = 0.02  # m/s, fingertip speed cap
     v_min: float = 0.002  # m/s, never stall while pushing
-    a_max: float = 0.05  # m/s^2
+    a_max: float = 0.05  # m/s^2, braking (what keeps the trigger safe) and the retract
+    # m/s^2, speeding up in the push. Every change of speed in contact is a torque I theta''
+    # (object and tool) that the fit models only through a smoothed theta''; at a_max the
+    # MPC's speed-ups were 0.1 s pulses that left 2 mN m ripples in the torque residuals.
+    a_speed_up: float = 0.02
     omega_max: float = math.radians(5.0)  # rad/s
     latency_s: float = 0.06  # s, F crossing F_safe -> finger reverses
     v_cautious: float = 0.005  # m/s, while no force model is usable (the paper's speed)
@@ -218,17 +222,18 @@ class SpeedScheduler:
         slow_rows = self._travel @ v_slow + lim.latency_s * v_slow
         late = np.flatnonzero(slow_rows > travel_u)
         crossing_cap = int(late[0]) if late.size else N
-        v_fast = np.clip(v0 + lim.a_max * self.t_end, v_lo, v_hi)
+        v_fast = np.clip(v0 + lim.a_speed_up * self.t_end, v_lo, v_hi)
         crossing = self._first_beyond(v_fast, travel_s)  # no plan crosses earlier
         if self._crossing is not None:
             crossing = max(crossing, self._crossing - 1)  # one step later than last time
         crossing = min(crossing, crossing_cap)
 
         self._box.evaluator().set_bounds(np.full(N, v_lo * _MM), np.full(N, v_hi * _MM))
-        step = np.full(N, lim.a_max * self.dt * _MM)
+        down = np.full(N, lim.a_max * self.dt * _MM)
+        up = np.full(N, lim.a_speed_up * self.dt * _MM)
         offset = np.zeros(N)
         offset[0] = v0 * _MM
-        self._accel.evaluator().set_bounds(offset - step, offset + step)
+        self._accel.evaluator().set_bounds(offset - down, offset + up)
         b = -2.0 * self._w_track * v_hi * _MM
         b[0] -= 2.0 * _W_SMOOTH * self._w_track[0] * v0 * _MM
         self._cost.evaluator().UpdateCoefficients(self._Q, b, 0.0, True)

@@ -50,6 +50,7 @@ class PushState:
     t_home: float = math.nan  # back at the start after the retract
     next_mpc: float = 0.0
     v_target: float = 0.0
+    a_cmd: float = 0.0  # m/s^2, the push's ramp rate towards v_target
     reason: str = ""
 
     def __deepcopy__(self, memo) -> PushState:
@@ -141,7 +142,14 @@ class PushLogic:
             plan = self.scheduler.solve(theta, st.v, self.dtheta_dx, model, f_safe)
             st.v_target = plan.v_next
             st.next_mpc = t + c.mpc_period_s
-        return self._ramp(st.v, st.v_target, dt)
+            # Spread the change over the period: a piecewise-linear speed, where ramping
+            # at the bound and holding would make every re-plan an acceleration pulse.
+            bound = self.limits.a_speed_up if st.v_target > st.v else self.limits.a_max
+            st.a_cmd = min(bound, abs(st.v_target - st.v) / c.mpc_period_s)
+        step = st.a_cmd * dt
+        return (
+            min(st.v_target, st.v + step) if st.v_target >= st.v else max(st.v_target, st.v - step)
+        )
 
     def _retract_speed(self, st: PushState, dt: float) -> float:
         c = self.config
