@@ -10,22 +10,38 @@ constant cycle ratio and the accuracy of each controller, the larger of |m| and 
 sensors are ideal (tipdrake.experiments.ideal_sensors): the systematic error alone, which a
 few noisy seeds cannot resolve. With --out the runs' results.csv, logs and report.md are kept.
 
+--replay-noise N (with --noiseless) then refits each ideal log N times with sensor noise
+added offline: white force noise (WrenchNoiseConfig.force_sd) on every F/T sample and white
+tag noise (TiltNoiseConfig.sd_deg) on every camera frame, the same draws for both
+controllers' logs. The trajectories are the noiseless ones (noise does not move the
+trigger), so the mean is each controller's bias and the SD its scatter: a shorter cycle has
+fewer samples, and the scatter shows what that costs. Bias, drift and dropped frames are
+left out; the sweep (`tipdrake reproduce`) has the full noise model in the loop.
+
     /work/venv/bin/python benchmarks/bench_closed_loop.py [--jobs 2] [--objects box,heart]
-        [--etas 0.1] [--seeds 3] [--noiseless] [--out DIR]
+        [--etas 0.1] [--seeds 3] [--noiseless [--replay-noise 20]] [--out DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
+import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from tipdrake import paper
+from tipdrake.estimation.estimate import estimate
+from tipdrake.estimation.tilt import tag_frames
+from tipdrake.noise import TiltNoiseConfig, WrenchNoiseConfig
 from tipdrake.reproduce.pipeline import render_outputs
 from tipdrake.reproduce.report import RESULTS_CSV
 from tipdrake.reproduce.results import write_results
 from tipdrake.reproduce.sweep import plan, run_sweep
+from tipdrake.trial import Trial, read_trial
 
 
 def _pct(x: float) -> str:
@@ -43,6 +59,69 @@ def _accuracy(rows: list[dict]) -> float:
     return _mean([max(abs(r["rel_error_mass"]), abs(r["rel_error_z_c"])) for r in rows])
 
 
+def _with_noise(trial: Trial, rng: np.random.Generator) -> Trial:
+    """The log with white F/T force noise on every sample and white tag noise on every
+    camera frame (held between frames, as the tilt channel holds them)."""
+    frames = tag_frames(trial.theta, trial.fresh)
+    held = np.searchsorted(frames, np.arange(len(trial)), side="right") - 1
+    per_frame = rng.standard_normal(len(frames)) * math.radians(TiltNoiseConfig().sd_deg)
+    tilt = np.where(held >= 0, per_frame[np.clip(held, 0, None)], 0.0)
+    force = rng.standard_normal(trial.force.shape) * WrenchNoiseConfig().force_sd
+    return dataclasses.replace(trial, theta=trial.theta + tilt, force=trial.force + force)
+
+
+def _replayed(trial: Trial, draws: int) -> np.ndarray:
+    """(draws, 2) relative errors (m, z_c) of refits with noise; NaN where refused."""
+    truth = trial.meta.truth
+    out = np.full((draws, 2), np.nan)
+    for i in range(draws):
+        e = estimate(_with_noise(trial, np.random.default_rng(i)))
+        if e.ok:
+            c = e.combined
+            out[i] = c.mass / truth["mass"] - 1.0, c.z_c / truth["z_c"] - 1.0
+    return out
+
+
+def _replay_noise(specs, trials_dir: Path, draws: int) -> None:
+    print(
+        f"\nnoise replayed on the ideal logs, {draws} draws: mean (bias) +- SD (scatter) of"
+        " the relative errors, accuracy = mean of max(|m|, |z_c|)"
+    )
+    print(f"{'object':<11}{'eta':>5}  {'ctrl':<9}{'m':>16}{'z_c':>16}{'accuracy':>10}{'n':>4}")
+    by_pair: dict = {}
+    for spec in specs:
+        log = trials_dir / f"{spec.name}.csv"
+        errors = _replayed(read_trial(log), draws) if log.exists() else np.full((1, 2), np.nan)
+        by_pair.setdefault((spec.object, spec.eta), {}).setdefault(spec.controller, []).append(
+            errors
+        )
+    better, gaps = 0, []
+    for (obj, eta), ctrls in sorted(by_pair.items()):
+        acc = {}
+        for ctrl in ("mpc", "constant"):
+            e = np.concatenate(ctrls[ctrl])
+            ok = e[np.all(np.isfinite(e), axis=1)]
+            if not len(ok):
+                acc[ctrl] = math.nan
+                print(f"{obj:<11}{eta:>5g}  {ctrl:<9}{'no estimate':>32}")
+                continue
+            acc[ctrl] = float(np.mean(np.max(np.abs(ok), axis=1)))
+            mean, sd = 100 * ok.mean(axis=0), 100 * ok.std(axis=0)
+            print(
+                f"{obj:<11}{eta:>5g}  {ctrl:<9}{mean[0]:>+8.2f} +-{sd[0]:5.2f}"
+                f"{mean[1]:>+8.2f} +-{sd[1]:5.2f}{100 * acc[ctrl]:>9.2f}%{len(ok):>4}"
+            )
+        gap = acc["mpc"] - acc["constant"]
+        if math.isfinite(gap):
+            gaps.append(gap)
+            better += gap <= 0
+    if gaps:
+        print(
+            f"MPC accuracy equal or better on {better} of {len(gaps)} pairs with replayed"
+            f" noise; gap range {100 * min(gaps):+.2f} to {100 * max(gaps):+.2f} points"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=None, help="processes (default: all CPUs)")
@@ -51,7 +130,16 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--noiseless", action="store_true", help="ideal sensors")
     parser.add_argument("--out", help="keep results.csv, logs and report.md here")
+    parser.add_argument(
+        "--replay-noise",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --noiseless: refit each log N times with sensor noise added",
+    )
     args = parser.parse_args()
+    if args.replay_noise and not args.noiseless:
+        parser.error("--replay-noise needs --noiseless (it adds noise to ideal logs)")
     objects = [o for o in args.objects.split(",") if o]
     etas = [float(e) for e in args.etas.split(",") if e]
     seeds = range(args.seeds)
@@ -59,8 +147,10 @@ def main() -> None:
         quick=False, objects=objects, etas=etas, seeds=args.seeds, noiseless=args.noiseless
     )
     out = Path(args.out) if args.out else None
+    scratch = tempfile.TemporaryDirectory() if args.replay_noise and out is None else None
+    trials_dir = out / "trials" if out else (Path(scratch.name) if scratch else None)
     start = time.perf_counter()
-    rows = run_sweep(specs, jobs=args.jobs, trials_dir=out / "trials" if out else None)
+    rows = run_sweep(specs, jobs=args.jobs, trials_dir=trials_dir)
     elapsed = time.perf_counter() - start
     by_key = {(r["object"], r["eta"], r["controller"], r["seed"]): r for r in rows}
 
@@ -117,6 +207,10 @@ def main() -> None:
         )
     ok = sum(r["status"] == "ok" for r in rows)
     print(f"{len(rows)} runs, {ok} ok, sweep wall-clock {elapsed / 60:.1f} min")
+    if args.replay_noise:
+        _replay_noise(specs, trials_dir, args.replay_noise)
+    if scratch is not None:
+        scratch.cleanup()
     if out is not None:
         write_results(rows, out / RESULTS_CSV)
         print(f"report: {render_outputs(out)}")
