@@ -238,3 +238,11 @@ def test_push_speed_is_piecewise_linear_between_re_plans():
         # Constant, but for the period's last step, which lands on the target.
         within = a[planned_by == solve][:-1]
         assert len(within) == 0 or np.ptp(within) < 1e-9, "the acceleration changes in a period"
+
+
+@pytest.mark.parametrize("field", ["a_speed_up", "a_max", "v_min", "latency_s"])
+def test_speed_limits_must_be_positive(field):
+    with pytest.raises(ValueError, match=field):
+        SpeedLimits(**{field: 0.0})
+    with pytest.raises(ValueError, match=field):
+        SpeedLimits(**{field: math.nan})

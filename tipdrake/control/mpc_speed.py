@@ -83,6 +83,11 @@ class SpeedLimits:
     latency_s: float = 0.06  # s, F crossing F_safe -> finger reverses
     v_cautious: float = 0.005  # m/s, while no force model is usable (the paper's speed)
 
+    def __post_init__(self) -> None:
+        bad = [f"{k}={v}" for k, v in vars(self).items() if not (math.isfinite(v) and v > 0)]
+        if bad:
+            raise ValueError(f"SpeedLimits must be finite and positive: {', '.join(bad)}")
+
     def speed_cap(self, dtheta_dx: float) -> float:
         """Fastest allowed fingertip speed: v_max or the tipping-rate bound, if lower."""
         return min(self.v_max, self.omega_max / dtheta_dx)
