@@ -198,7 +198,9 @@ class Scenario:
     push (irb120.md: 0.66 m). push_yaw: direction of the push in W (rad about z; 0 = +x).
     push_height: above the table top (None: the object's recommended one). q0: initial arm
     configuration (rad); None: PushStartConfiguration. Friction values are the effective
-    pair coefficients (object-table, finger-object).
+    pair coefficients (object-table, finger-object). fingertip_mesh_resolution: the
+    fingertip's hydroelastic mesh resolution hint (m); None: the tool model's (12 mm, the
+    coarsest sphere mesh). Finer is more faithful and slower (models/irb120/tool.sdf).
     """
 
     object: str = "box"
@@ -212,6 +214,7 @@ class Scenario:
     q0: list[float] | None = None
     table_friction: float = 0.6
     fingertip_friction: float = 0.4
+    fingertip_mesh_resolution: float | None = None
     plant: MultibodyPlantConfig = field(default_factory=_default_plant_config)
     ft_sensor: FtSensorConfig = field(default_factory=FtSensorConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -478,6 +481,18 @@ def _set_pair_friction(scene_graph, plant, geometry_ids, target: float, other: f
         scene_graph.AssignRole(plant.get_source_id(), geometry_id, props, RoleAssign.kReplace)
 
 
+def _set_mesh_resolution(scene_graph, plant, geometry_ids, hint: float) -> None:
+    """Re-mesh compliant hydroelastic geometries at resolution `hint` (m): SceneGraph
+    rebuilds a geometry's hydroelastic representation when its properties are replaced."""
+    if not (np.isfinite(hint) and hint > 0):
+        raise UsageError(f"fingertip_mesh_resolution must be a positive length, got {hint}")
+    inspector = scene_graph.model_inspector()
+    for geometry_id in geometry_ids:
+        props = inspector.GetProximityProperties(geometry_id)
+        props.UpdateProperty("hydroelastic", "resolution_hint", float(hint))
+        scene_graph.AssignRole(plant.get_source_id(), geometry_id, props, RoleAssign.kReplace)
+
+
 def _object_friction(scene_graph, geometry_ids) -> float:
     props = scene_graph.model_inspector().GetProximityProperties(geometry_ids[0])
     if props.HasProperty("material", "coulomb_friction"):
@@ -656,6 +671,10 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     _set_pair_friction(
         scene_graph, plant, finger_geometries, scenario.fingertip_friction, mu_object
     )
+    if scenario.fingertip_mesh_resolution is not None:
+        _set_mesh_resolution(
+            scene_graph, plant, finger_geometries, scenario.fingertip_mesh_resolution
+        )
     robot_bodies = [plant.get_body(i) for m in (arm, tool) for i in plant.GetBodyIndices(m)]
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(robot_bodies))
