@@ -59,6 +59,22 @@ def _accuracy(rows: list[dict]) -> float:
     return _mean([max(abs(r["rel_error_mass"]), abs(r["rel_error_z_c"])) for r in rows])
 
 
+def _verdict(gaps: list[float], how: str) -> None:
+    """How many pairs the MPC matches or beats, and by how much it loses on the others."""
+    if not gaps:
+        return
+    worse = [g for g in gaps if g > 0]
+    print(
+        f"MPC accuracy equal or better on {len(gaps) - len(worse)} of {len(gaps)} pairs"
+        + (
+            f"; worse by {100 * min(worse):.2f}-{100 * max(worse):.2f} points on the others"
+            if worse
+            else ""
+        )
+        + f" ({how})"
+    )
+
+
 def _with_noise(trial: Trial, rng: np.random.Generator) -> Trial:
     """The log with white F/T force noise on every sample and white tag noise on every
     camera frame (held between frames, as the tilt channel holds them)."""
@@ -95,7 +111,7 @@ def _replay_noise(specs, trials_dir: Path, draws: int) -> None:
         by_pair.setdefault((spec.object, spec.eta), {}).setdefault(spec.controller, []).append(
             errors
         )
-    better, gaps = 0, []
+    gaps = []
     for (obj, eta), ctrls in sorted(by_pair.items()):
         acc = {}
         for ctrl in ("mpc", "constant"):
@@ -114,12 +130,7 @@ def _replay_noise(specs, trials_dir: Path, draws: int) -> None:
         gap = acc["mpc"] - acc["constant"]
         if math.isfinite(gap):
             gaps.append(gap)
-            better += gap <= 0
-    if gaps:
-        print(
-            f"MPC accuracy equal or better on {better} of {len(gaps)} pairs with replayed"
-            f" noise; gap range {100 * min(gaps):+.2f} to {100 * max(gaps):+.2f} points"
-        )
+    _verdict(gaps, "replayed noise")
 
 
 def main() -> None:
@@ -194,17 +205,7 @@ def main() -> None:
             f"\nMPC / constant cycle ratio: median {sorted(ratios)[len(ratios) // 2]:.2f}, "
             f"range {min(ratios):.2f}-{max(ratios):.2f} over {len(ratios)} pairs"
         )
-    if gaps:
-        worse = [g for g in gaps if g > 0]
-        print(
-            f"MPC accuracy equal or better on {len(gaps) - len(worse)} of {len(gaps)} pairs"
-            + (
-                f"; worse by {100 * min(worse):.2f}-{100 * max(worse):.2f} points on the others"
-                if worse
-                else ""
-            )
-            + (" (ideal sensors)" if args.noiseless else f" ({args.seeds} seed(s), noisy)")
-        )
+    _verdict(gaps, "ideal sensors" if args.noiseless else f"{args.seeds} seed(s), noisy")
     ok = sum(r["status"] == "ok" for r in rows)
     print(f"{len(rows)} runs, {ok} ok, sweep wall-clock {elapsed / 60:.1f} min")
     if args.replay_noise:

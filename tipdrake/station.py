@@ -474,11 +474,9 @@ def _set_pair_friction(scene_graph, plant, geometry_ids, target: float, other: f
     if not 0 < target < 2 * other:
         raise UsageError(f"friction {target} is not reachable against an object mu of {other}")
     mu = target * other / (2 * other - target)
-    inspector = scene_graph.model_inspector()
-    for geometry_id in geometry_ids:
-        props = inspector.GetProximityProperties(geometry_id)
-        props.UpdateProperty("material", "coulomb_friction", CoulombFriction(mu, mu))
-        scene_graph.AssignRole(plant.get_source_id(), geometry_id, props, RoleAssign.kReplace)
+    _replace_proximity_property(
+        scene_graph, plant, geometry_ids, "material", "coulomb_friction", CoulombFriction(mu, mu)
+    )
 
 
 def _set_mesh_resolution(scene_graph, plant, geometry_ids, hint: float) -> None:
@@ -486,10 +484,17 @@ def _set_mesh_resolution(scene_graph, plant, geometry_ids, hint: float) -> None:
     rebuilds a geometry's hydroelastic representation when its properties are replaced."""
     if not (np.isfinite(hint) and hint > 0):
         raise UsageError(f"fingertip_mesh_resolution must be a positive length, got {hint}")
+    _replace_proximity_property(
+        scene_graph, plant, geometry_ids, "hydroelastic", "resolution_hint", float(hint)
+    )
+
+
+def _replace_proximity_property(scene_graph, plant, geometry_ids, group, name, value) -> None:
+    """Set one proximity property on the plant's geometries, keeping all the others."""
     inspector = scene_graph.model_inspector()
     for geometry_id in geometry_ids:
         props = inspector.GetProximityProperties(geometry_id)
-        props.UpdateProperty("hydroelastic", "resolution_hint", float(hint))
+        props.UpdateProperty(group, name, value)
         scene_graph.AssignRole(plant.get_source_id(), geometry_id, props, RoleAssign.kReplace)
 
 

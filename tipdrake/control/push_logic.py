@@ -130,8 +130,9 @@ class PushLogic:
     def done(self, st: PushState, t: float) -> bool:
         return st.phase == Phase.HOLD and t - st.phase_start >= self.config.hold_s
 
-    def _ramp(self, v: float, target: float, dt: float) -> float:
-        step = self.limits.a_max * dt
+    def _ramp(self, v: float, target: float, dt: float, rate: float | None = None) -> float:
+        """v moved towards target by at most rate * dt (rate: a_max if not given)."""
+        step = (self.limits.a_max if rate is None else rate) * dt
         return min(target, v + step) if target >= v else max(target, v - step)
 
     def _push_speed(self, st, t, dt, theta, model: ForceModel, f_safe: float) -> float:
@@ -146,10 +147,7 @@ class PushLogic:
             # at the bound and holding would make every re-plan an acceleration pulse.
             bound = self.limits.a_speed_up if st.v_target > st.v else self.limits.a_max
             st.a_cmd = min(bound, abs(st.v_target - st.v) / c.mpc_period_s)
-        step = st.a_cmd * dt
-        return (
-            min(st.v_target, st.v + step) if st.v_target >= st.v else max(st.v_target, st.v - step)
-        )
+        return self._ramp(st.v, st.v_target, dt, st.a_cmd)
 
     def _retract_speed(self, st: PushState, dt: float) -> float:
         c = self.config
