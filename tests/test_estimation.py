@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import cumulative_trapezoid
 
-from tipdrake.estimation.estimate import estimate
+from tipdrake.estimation.estimate import EstimatorSettings, estimate
 from tipdrake.noise import TiltNoiseConfig
 from tipdrake.synthetic import SyntheticConfig, SyntheticObject, make_trial, random_object
 
@@ -210,3 +210,19 @@ def test_tool_inertia_out_of_contact_stays_out_of_the_force_baseline():
         moved.force = trial.force - np.outer(0.32 * a, u)  # what a 0.32 kg tool adds
         shifts.append(estimate(moved).combined.mass / estimate(trial).combined.mass - 1)
     assert abs(np.mean(shifts)) < 4e-4
+
+
+def test_tilts_before_the_base_lifts_clear_are_left_out_of_the_fit():
+    """The push is fitted from where the tilt first reaches min_fit_tilt, the retract until
+    it last leaves it (by time, so a noisy tilt does not pick its own positive noise)."""
+    trial = make_trial(BOX, SyntheticConfig(eta=0.5), seed=3)
+    e = estimate(trial)
+    theta, cut = e.series["theta"], EstimatorSettings().min_fit_tilt
+    (p0, p1), (r0, r1) = e.series["push"], e.series["retract"]
+    (f0, f1), (g0, g1) = e.series["push_fit"], e.series["retract_fit"]
+    assert p0 < f0 and f1 == p1 and g0 == r0 and g1 < r1
+    assert theta[f0] >= cut and np.all(theta[p0:f0] < cut)
+    assert theta[g1 - 1] >= cut and np.all(theta[g1:r1] < cut)
+    everything = estimate(trial, EstimatorSettings(min_fit_tilt=0.0))
+    assert everything.series["push_fit"] == (p0, p1)
+    assert everything.series["retract_fit"] == (r0, r1)

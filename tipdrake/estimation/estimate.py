@@ -39,6 +39,15 @@ class EstimatorSettings:
     min_spearman: float = -0.8  # force must fall with the tilt at least this monotonically
     max_slide_ratio: float = 1.5
     max_slide_excess: float = 0.003  # m
+    # rad: tipping samples below this tilt (or a fifth of the trial's largest, if less) are
+    # left out of the fit. Until the base has lifted clear, the table still bears on a strip
+    # inside the pivot edge (a compliant base, a rounded edge): its reaction has a torque
+    # about the pivot line that the model has no term for. Measured in simulation on the box
+    # (the plant's contact forces): 3 mN m at 0.2 deg, 0.5 at 1 deg, 0.2 beyond 3 deg,
+    # against m g d = 300 mN m. Leaving them out moved the noiseless box's z_c at eta 0.65
+    # from -0.16 to -0.03 % at constant speed, from -1.01 to -0.28 % under the MPC (which
+    # starts slowly, so more of its samples lie there).
+    min_fit_tilt: float = float(np.deg2rad(1.0))
 
 
 @dataclass
@@ -227,8 +236,10 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         theta_ddot = smooth_derivative(theta, rate, fl, deriv=2)
     data = FitData(theta, tau, f_t, systematic, theta_ddot)
 
-    push_sel = np.arange(*seg.push)[usable[seg.push[0] : seg.push[1]]]
-    retract_sel = np.arange(*seg.retract)[usable[seg.retract[0] : seg.retract[1]]]
+    push_win, retract_win = _lifted(theta, seg, min(settings.min_fit_tilt, 0.2 * out.max_theta))
+    out.series.update(push_fit=push_win, retract_fit=retract_win)
+    push_sel = np.arange(*push_win)[usable[push_win[0] : push_win[1]]]
+    retract_sel = np.arange(*retract_win)[usable[retract_win[0] : retract_win[1]]]
     for name, sel in (("push", push_sel), ("retract", retract_sel)):
         if len(sel) < MIN_FIT_SAMPLES:
             raise Refused(
@@ -321,6 +332,19 @@ def _model_slope(theta: np.ndarray, tau: np.ndarray, seg: Segmentation) -> np.nd
     A = np.column_stack([np.cos(theta[sel]), -np.sin(theta[sel])])
     (a, b), *_ = np.linalg.lstsq(A, tau[sel], rcond=None)
     return -(a * np.sin(theta) + b * np.cos(theta))
+
+
+def _lifted(theta: np.ndarray, seg: Segmentation, tilt: float):
+    """The push from when the tilt first reaches `tilt`, the retract until it last leaves it.
+
+    Cut by time, not sample by sample: a noisy tilt picked by its own value would keep only
+    the samples whose noise is positive."""
+    (p0, p1), (r0, r1) = seg.push, seg.retract
+    up = np.flatnonzero(theta[p0:p1] >= tilt)
+    down = np.flatnonzero(theta[r0:r1] >= tilt)
+    push = (p0 + int(up[0]), p1) if len(up) else (p1, p1)
+    retract = (r0, r0 + int(down[-1]) + 1) if len(down) else (r0, r0)
+    return push, retract
 
 
 def _trim(idx: np.ndarray, fraction: float) -> np.ndarray:
