@@ -193,11 +193,13 @@ def AddExperimentSystems(
     setup,
     meta: TrialMeta,
     config: TrialConfig,
+    wrench_lag_ticks: int = 0,
 ):
     """Everything above the station, shared by simulation and the real arm: kinematics,
     the online estimator, the push-retract controller, the safety monitor and differential
     IK. `station` exports the DESIGN.md ports; `tilt` outputs theta, tag_visible, theta_age.
-    Returns (estimator, controller, safety)."""
+    wrench_lag_ticks: F/T sample periods by which the station's wrench trails its measured
+    joints (OnlineTipEstimator). Returns (estimator, controller, safety)."""
     geometry = meta.geometry()
     arm, fingertip = MakeArmPlant(scenario)
     kin = builder.AddNamedSystem(
@@ -209,7 +211,13 @@ def AddExperimentSystems(
     online = dataclasses.replace(online, eta=config.eta, friction_arm=FINGERTIP_RADIUS)
     est = builder.AddNamedSystem(
         "estimator",
-        OnlineTipEstimator(geometry, meta, online, rate_hz=scenario.ft_sensor.rate_hz),
+        OnlineTipEstimator(
+            geometry,
+            meta,
+            online,
+            rate_hz=scenario.ft_sensor.rate_hz,
+            wrench_lag_ticks=wrench_lag_ticks,
+        ),
     )
     wrench = station.GetOutputPort("ft_sensor.wrench")
     if config.freeze_wrench_at is not None:
@@ -329,7 +337,11 @@ def BuildTrialDiagram(config: TrialConfig, meshcat=None) -> TrialDiagram:
     builder.Connect(station.GetOutputPort("object.pose"), truth.GetInputPort("object.pose"))
     truth_log = LogVectorOutput(truth.GetOutputPort("theta_true"), builder, 0.01)
 
-    est, ctrl, safety = AddExperimentSystems(builder, station, tilt, scenario, setup, meta, config)
+    # The simulated F/T is a sampled state that ticks with the estimator; the plant's joints
+    # are read as they are: the wrench trails them by one sample.
+    est, ctrl, safety = AddExperimentSystems(
+        builder, station, tilt, scenario, setup, meta, config, wrench_lag_ticks=1
+    )
     diagram = builder.Build()
     diagram.set_name("tipdrake_trial")
     return TrialDiagram(

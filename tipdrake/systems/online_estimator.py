@@ -27,8 +27,21 @@ class OnlineTipEstimator(LeafSystem):
         config: OnlineConfig,
         rate_hz: float = 500.0,
         fit_period_s: float = 1.0,
+        wrench_lag_ticks: int = 0,
     ):
+        """wrench_lag_ticks: how many sample periods the wrench input trails the others.
+
+        A sampled F/T that ticks with this system hands it the reading of the tick before
+        (simultaneous discrete updates read the state from before the tick), while a plant's
+        joints are read as they are now: in simulation the force lags the kinematics by one
+        F/T period. That is a bias wherever the push speed changes (measured, noiseless box
+        at eta 0.65 under the MPC: z_c -0.28 % with the lag, -0.18 % without). The other
+        inputs are held back as many ticks, so each logged row is one instant.
+        """
         super().__init__()
+        if wrench_lag_ticks < 0:
+            raise ValueError("wrench_lag_ticks must be >= 0")
+        self._lag = wrench_lag_ticks
         self._geometry = geometry
         self._meta = meta
         self._config = config
@@ -43,6 +56,8 @@ class OnlineTipEstimator(LeafSystem):
         # reading is not a force on the object).
         self._phase = self.DeclareVectorInputPort("phase", 1)
         self._state = self.DeclareAbstractState(AbstractValue.Make(self._fresh()))
+        # The last wrench_lag_ticks rows of the other inputs, oldest first.
+        self._held = self.DeclareAbstractState(AbstractValue.Make(()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._on_sample)
         self.DeclarePeriodicUnrestrictedUpdateEvent(fit_period_s, 0.0, self._on_fit)
         state_ticket = {self.abstract_state_ticket(self._state)}
@@ -73,20 +88,26 @@ class OnlineTipEstimator(LeafSystem):
         return context.get_abstract_state(self._state).get_value()
 
     def _on_sample(self, context, state) -> None:
-        if self._phase.Eval(context)[0] == float(Phase.TARE):
-            return
-        est: OnlineEstimator = state.get_mutable_abstract_state(self._state).get_mutable_value()
-        wrench = self._wrench.Eval(context)
-        R_WS = np.asarray(self._R.Eval(context)).reshape(3, 3)
-        F_W = -(R_WS @ wrench[3:])  # the finger's force on the object (DESIGN.md)
-        est.add_sample(
+        now = (
             context.get_time(),
-            F_W,
-            self._p.Eval(context),
+            self._phase.Eval(context)[0],
+            np.asarray(self._R.Eval(context)).reshape(3, 3),
+            np.array(self._p.Eval(context)),
             float(self._theta.Eval(context)[0]),
             bool(self._visible.Eval(context)[0] > 0.5),
             float(self._theta_age.Eval(context)[0]) if self._theta_age.HasValue(context) else 0.0,
         )
+        rows = context.get_abstract_state(self._held).get_value() + (now,)
+        held = rows[-self._lag :] if self._lag else ()
+        state.get_mutable_abstract_state(self._held).set_value(held)
+        if len(rows) <= self._lag:
+            return
+        t, phase, R_WS, p_W, theta, visible, age = rows[0]
+        if phase == float(Phase.TARE):
+            return
+        est: OnlineEstimator = state.get_mutable_abstract_state(self._state).get_mutable_value()
+        F_W = -(R_WS @ self._wrench.Eval(context)[3:])  # the finger's force on the object
+        est.add_sample(t, F_W, p_W, theta, visible, age)
 
     def _on_fit(self, context, state) -> None:
         est: OnlineEstimator = state.get_mutable_abstract_state(self._state).get_mutable_value()
