@@ -126,19 +126,19 @@ def test_custom_object_sdf_stands_on_the_table(tmp_path):
 def test_fingertip_mesh_resolution_re_meshes_the_fingertip():
     """The scenario's hint replaces the tool model's on the fingertip's proximity
     properties (SceneGraph re-meshes it); a non-positive hint is a usage error."""
-    scenario = LoadScenario(data="fingertip_mesh_resolution: 0.004")
+    scenario = LoadScenario(data="fingertip_mesh_resolution: 0.012")
     station = MakeStation(scenario)
     plant = station.GetSubsystemByName("plant")
     inspector = station.GetSubsystemByName("scene_graph").model_inspector()
     (finger,) = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("finger"))
     hint = inspector.GetProximityProperties(finger).GetProperty("hydroelastic", "resolution_hint")
-    assert hint == pytest.approx(0.004)
+    assert hint == pytest.approx(0.012)
     default = MakeStation(LoadScenario())
     plant0 = default.GetSubsystemByName("plant")
     (finger0,) = plant0.GetCollisionGeometriesForBody(plant0.GetBodyByName("finger"))
     props0 = default.GetSubsystemByName("scene_graph").model_inspector()
     assert props0.GetProximityProperties(finger0).GetProperty(
         "hydroelastic", "resolution_hint"
-    ) == pytest.approx(0.012)
+    ) == pytest.approx(0.004)
     with pytest.raises(UsageError, match="fingertip_mesh_resolution"):
         MakeStation(LoadScenario(data="fingertip_mesh_resolution: 0.0"))

@@ -199,8 +199,8 @@ class Scenario:
     push_height: above the table top (None: the object's recommended one). q0: initial arm
     configuration (rad); None: PushStartConfiguration. Friction values are the effective
     pair coefficients (object-table, finger-object). fingertip_mesh_resolution: the
-    fingertip's hydroelastic mesh resolution hint (m); None: the tool model's (12 mm, the
-    coarsest sphere mesh). Finer is more faithful and slower (models/irb120/tool.sdf).
+    fingertip's hydroelastic mesh resolution hint (m); None: the tool model's (4 mm,
+    converged). Coarser is faster and less faithful (models/irb120/tool.sdf).
     """
 
     object: str = "box"

@@ -5,8 +5,8 @@
 #   q0: [6 joint angles]      default: the push-start IK pose (tipdrake.station)
 #   push_height: m above the table, default: the object's recommended one
 #   camera.X_WC: a Transform, default: looking along the pivot axis at the tag
-#   fingertip_mesh_resolution: m, default: the tool model's 12 mm (finer: closer to the
-#                             true contact, slower; models/irb120/tool.sdf)
+#   fingertip_mesh_resolution: m, default: the tool model's 4 mm (converged; coarser runs
+#                             faster and less true: models/irb120/tool.sdf)
 # Friction values are the effective pair coefficients (object-table, finger-object).
 object: box
 pivot_distance: 0.66
