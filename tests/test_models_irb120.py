@@ -10,7 +10,7 @@ from tipdrake.hardware.irb120_limits import (
     JOINT_UPPER_RAD,
     NUM_JOINTS,
 )
-from tipdrake.station import MakeArmPlant, Scenario
+from tipdrake.station import GetToolMass, MakeArmPlant, Scenario
 
 # irb120.md: joint offset (parent -> child), axis, lower, upper, max speed.
 JOINTS = [
@@ -107,4 +107,5 @@ def test_sensor_frame_and_tool_mass(arm):
     np.testing.assert_allclose(X_6S.rotation().col(2), [1, 0, 0], atol=1e-12)
     tool_mass = sum(plant.GetBodyByName(n).default_mass() for n in ("ft_sensor", "finger"))
     assert tool_mass == pytest.approx(0.255 + 0.066)
+    assert GetToolMass() == pytest.approx(tool_mass)  # what trial logs carry as tool_mass
     assert plant.GetJointByName("ft_sensor_weld").type_name() == "weld"

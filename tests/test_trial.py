@@ -1,5 +1,6 @@
 """The tipdrake-trial/1 log: round trips, quaternion tilt, and every validation error."""
 
+import copy
 import csv
 import json
 import shutil
@@ -108,6 +109,7 @@ JSON_ERRORS = [
     ("no com", lambda j: j.pop("com_xy"), "'com_xy'"),
     ("bad point", lambda j: j["pivot"].update(point=[0, 1]), "pivot.point"),
     ("com beyond pivot", lambda j: j.update(com_xy=[0.7, 0.0]), "d must be > 0"),
+    ("tool mass", lambda j: j.update(tool_mass=-0.3), "'tool_mass' must be"),
 ]
 
 
@@ -175,3 +177,13 @@ def test_tilt_age_column_round_trips_and_rejects_negative_ages(tmp_path):
     csv_path.write_text("\n".join(text) + "\n")
     with pytest.raises(TrialFormatError, match="line 6: column 'tilt_age': negative age"):
         read_trial(csv_path)
+
+
+def test_tool_mass_round_trips_and_is_optional(tmp_path, small_trial):
+    assert small_trial.meta.tool_mass is None
+    write_trial(small_trial, tmp_path / "plain")
+    assert "tool_mass" not in json.loads((tmp_path / "plain.json").read_text())
+    heavy = copy.deepcopy(small_trial)
+    heavy.meta.tool_mass = 0.321
+    write_trial(heavy, tmp_path / "tool")
+    assert read_trial(tmp_path / "tool.csv").meta.tool_mass == pytest.approx(0.321)

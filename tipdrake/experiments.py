@@ -47,6 +47,7 @@ from tipdrake.station import (
     FINGERTIP_RADIUS,
     SENSOR_FRAME,
     GetTippingSetup,
+    GetToolMass,
     MakeArmPlant,
     MakeStation,
     ResolveScenario,
@@ -164,6 +165,7 @@ def _meta(setup, eta: float) -> TrialMeta:
         eta=eta,
         object=setup.name,
         truth={"mass": float(setup.mass), "z_c": float(setup.z_c)},
+        tool_mass=GetToolMass(),
     )
 
 

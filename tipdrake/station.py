@@ -279,6 +279,16 @@ def GetSensorToFingertip(scenario: Scenario | None = None) -> RigidTransform:
     return fingertip.CalcPose(context, plant.GetFrameByName(SENSOR_FRAME))
 
 
+def GetToolMass() -> float:
+    """Mass beyond the F/T weld (sensor body and finger), kg: a sensor at the flange reads
+    m_tool a on top of the contact force whenever the tool accelerates."""
+    plant = MultibodyPlant(0.0)
+    (tool,) = _make_parser(plant).AddModels(url=TOOL_URL)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    return float(sum(plant.get_body(b).get_mass(context) for b in plant.GetBodyIndices(tool)))
+
+
 def _pose_transform(pose: PlanarPose) -> RigidTransform:
     return RigidTransform(RotationMatrix.MakeZRotation(pose.yaw), [pose.x, pose.y, 0.0])
 

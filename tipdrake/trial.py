@@ -11,6 +11,10 @@ Rows with tag_visible = 0 are dropped camera frames: their theta or quaternion i
 A second optional column, `tilt_age` (s, >= 0), is how old the row's tilt measurement is
 (a camera's latency plus the time since its frame): the estimator dates each tag frame at
 its capture time, t - tilt_age, instead of when it arrived.
+An optional sidecar key, `tool_mass` (kg, > 0), is the mass whose inertia the F/T reads
+(everything between its measuring point and the fingertip). With it the fit removes the
+tool's inertial force from the logged force and ties the object's inertia to its mass and
+CoM; without it the inertia is a free parameter of the fit.
 """
 
 from __future__ import annotations
@@ -47,6 +51,7 @@ class TrialMeta:
     eta: float | None = None
     object: str | None = None
     truth: dict | None = None  # {"mass": kg, "z_c": m}
+    tool_mass: float | None = None  # kg beyond the F/T's measuring point
     extra: dict = field(default_factory=dict)  # unknown keys, kept for round trips
 
     def geometry(self) -> PivotGeometry:
@@ -71,6 +76,8 @@ class TrialMeta:
             out["object"] = self.object
         if self.truth is not None:
             out["truth"] = self.truth
+        if self.tool_mass is not None:
+            out["tool_mass"] = self.tool_mass
         return out
 
 
@@ -161,7 +168,12 @@ def read_meta(json_path: Path) -> TrialMeta:
             isinstance(truth.get(k), (int, float)) and truth[k] > 0 for k in ("mass", "z_c")
         ):
             raise TrialFormatError(f"{where}: 'truth' must have positive 'mass' and 'z_c'")
-    known = {"format", "gravity", "pivot", "com_xy", "eta", "object", "truth"}
+    tool_mass = data.get("tool_mass")
+    if tool_mass is not None and (
+        not isinstance(tool_mass, (int, float)) or not math.isfinite(tool_mass) or tool_mass <= 0
+    ):
+        raise TrialFormatError(f"{where}: 'tool_mass' must be a positive number (kg)")
+    known = {"format", "gravity", "pivot", "com_xy", "eta", "object", "truth", "tool_mass"}
     meta = TrialMeta(
         pivot_point=point,
         pivot_axis=axis / np.linalg.norm(axis),
@@ -170,6 +182,7 @@ def read_meta(json_path: Path) -> TrialMeta:
         eta=eta,
         object=data.get("object"),
         truth=truth,
+        tool_mass=None if tool_mass is None else float(tool_mass),
         extra={k: v for k, v in data.items() if k not in known},
     )
     if meta.geometry().d <= 0:

@@ -62,7 +62,7 @@ from tipdrake.hardware.station import (
 )
 from tipdrake.hardware.udp_tilt import UdpTiltConfig, UdpTiltReceiver, UdpTiltSource
 from tipdrake.objects import TAG_ID, TAG_SIZE
-from tipdrake.station import GetTippingSetup, ResolveScenario, Scenario
+from tipdrake.station import GetTippingSetup, GetToolMass, ResolveScenario, Scenario
 from tipdrake.trial import Trial, TrialMeta
 
 # No `from __future__ import annotations`: pydrake's yaml loader reads these dataclasses'
@@ -191,6 +191,7 @@ def BuildHardwareTrialDiagram(hw: HardwareScenario) -> HardwareTrialDiagram:
         eta=hw.eta,
         object=setup.name,
         truth=None if hw.truth is None else {"mass": hw.truth.mass, "z_c": hw.truth.z_c},
+        tool_mass=GetToolMass(),  # the rig's tool model (models/irb120/tool.sdf)
     )
     builder = DiagramBuilder()
     close_tilt, tilt = _make_tilt(builder, hw, setup)
