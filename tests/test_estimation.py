@@ -7,6 +7,8 @@ import pytest
 from scipy.integrate import cumulative_trapezoid
 
 from tipdrake.estimation.estimate import EstimatorSettings, estimate
+from tipdrake.estimation.fit import FitData, fit_models
+from tipdrake.mechanics import STANDARD_GRAVITY
 from tipdrake.noise import TiltNoiseConfig
 from tipdrake.synthetic import SyntheticConfig, SyntheticObject, make_trial, random_object
 
@@ -226,3 +228,42 @@ def test_tilts_before_the_base_lifts_clear_are_left_out_of_the_fit():
     everything = estimate(trial, EstimatorSettings(min_fit_tilt=0.0))
     assert everything.series["push_fit"] == (p0, p1)
     assert everything.series["retract_fit"] == (r0, r1)
+
+
+def _speed_changing_fit(seed: int, inertia_ratio: float | None):
+    """The combined fit of a push that speeds up at the start and brakes at the end (as
+    the MPC does), then retraces it, with torque noise; the tool's inertia already removed."""
+    rng = np.random.default_rng(seed)
+    m, z_c, d, lever, ratio = BOX.mass, BOX.z_c, BOX.d, BOX.ball_radius, 1.0 / 3.0
+    t = np.linspace(0.0, 4.0, 200)
+    theta_ddot = 0.2 * (np.exp(-(((t - 0.5) / 0.5) ** 2)) - np.exp(-(((t - 3.5) / 0.5) ** 2)))
+    step = t[1] - t[0]
+    theta = 0.017 + np.cumsum(0.005 + np.cumsum(theta_ddot) * step) * step
+    theta, theta_ddot = np.r_[theta, theta[::-1]], np.r_[theta_ddot, theta_ddot[::-1]]
+    inertia = (1.0 + ratio) * m * (d**2 + z_c**2)
+    clean = m * STANDARD_GRAVITY * (d * np.cos(theta) - z_c * np.sin(theta))
+    clean = clean + inertia * theta_ddot
+    f_t = np.r_[-np.ones(200), np.ones(200)] * 0.4 * clean / BOX.push_height
+    tau = clean + lever * f_t + rng.normal(0.0, 1e-3, len(theta))
+    data = FitData(theta, tau, f_t, [], theta_ddot, inertia_ratio)
+    push, retract = np.arange(200), np.arange(200, 400)
+    return fit_models(
+        [(data.subset(push), False), (data.subset(retract), False), (data, True)],
+        d,
+        STANDARD_GRAVITY,
+    )[2]
+
+
+def test_inertia_tied_to_mass_and_com_halves_the_scatter_a_free_one_adds():
+    """Where the speed changes, a free I trades off against the mass under noise; a rigid
+    body's I = (1 + ratio) m (d^2 + z_c^2) does not, and both stay unbiased."""
+    spread = {}
+    for ratio in (None, 1.0 / 3.0):
+        fits = [_speed_changing_fit(seed, ratio) for seed in range(20)]
+        mass = np.array([f.mass for f in fits]) / BOX.mass - 1.0
+        z_c = np.array([f.z_c for f in fits]) / BOX.z_c - 1.0
+        assert abs(mass.mean()) < 2e-4 and abs(z_c.mean()) < 2e-4
+        spread[ratio] = mass.std()
+    assert spread[1.0 / 3.0] < 0.6 * spread[None]
+    tied = _speed_changing_fit(0, 1.0 / 3.0)
+    assert tied.inertia == pytest.approx((4.0 / 3.0) * BOX.mass * (BOX.d**2 + BOX.z_c**2), rel=0.01)

@@ -48,6 +48,12 @@ class EstimatorSettings:
     # from -0.16 to -0.03 % at constant speed, from -1.01 to -0.28 % under the MPC (which
     # starts slowly, so more of its samples lie there).
     min_fit_tilt: float = float(np.deg2rad(1.0))
+    # With the log's tool_mass, the object's inertia about the pivot is taken as (1 + ratio)
+    # m (d^2 + z_c^2): a uniform box's own inertia about its CoM is 1/3 of its CoM's
+    # m (d^2 + z_c^2), an upright cylinder's 1/4-1/3, a bottom-heavy object's less. The SE
+    # covers that range in the interval.
+    inertia_ratio: float = 1.0 / 3.0
+    inertia_ratio_se: float = 0.15
 
 
 @dataclass
@@ -166,6 +172,11 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     if seg.baseline_from == "none":
         out.notes.append("no force samples out of contact: the log's tare is trusted as is")
     force = smooth(force_raw, rate, fl) - seg.baseline
+    tool_mass = trial.meta.tool_mass
+    if tool_mass is not None:
+        # The F/T reads the tool's m_tool a too; the fingertip's acceleration comes from the
+        # joint encoders (smooth), so it is removed here rather than fitted.
+        force = force - tool_mass * smooth_derivative(p, rate, fl, deriv=2)
     mag = np.linalg.norm(force, axis=1)
     p_O = geometry.to_pivot_frame(p)
     tau = pivot_torque(geometry, p, force)
@@ -234,7 +245,15 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     theta_ddot = None
     if tilt.source == "kinematic":
         theta_ddot = smooth_derivative(theta, rate, fl, deriv=2)
-    data = FitData(theta, tau, f_t, systematic, theta_ddot)
+    data = FitData(
+        theta,
+        tau,
+        f_t,
+        systematic,
+        theta_ddot,
+        settings.inertia_ratio if tool_mass is not None else None,
+        settings.inertia_ratio_se,
+    )
 
     push_win, retract_win = _lifted(theta, seg, min(settings.min_fit_tilt, 0.2 * out.max_theta))
     out.series.update(push_fit=push_win, retract_fit=retract_win)

@@ -9,6 +9,12 @@ proportional to the push force, so r cannot be told apart from (m, z_c) and a si
 fit (r = 0) is biased; friction flips sign between push and retract, so a joint fit
 identifies r and removes the bias.
 
+Where the push speed changes, the object's inertia about the pivot adds I theta''. I is
+either a free parameter or, when the tool's inertia has been taken out of the force
+(FitData.inertia_ratio), tied to the mass and CoM a rigid body has: I = (1 + ratio) m
+(d^2 + z_c^2), its CoM's m (d^2 + z_c^2) plus its own inertia about the CoM. A free I trades
+off against z_c under force noise (measured, MPC trials: twice the scatter of z_c).
+
 Steps: a linear least-squares warm start (the model is linear in m d, m z_c, r), outliers
 rejected by the median absolute deviation of its residuals, then scipy's bounded nonlinear
 least squares with a robust loss on (m, z_c, r). The covariance comes from the Jacobian,
@@ -37,6 +43,9 @@ class FitData:
     systematic: list[tuple[np.ndarray, float]] = field(default_factory=list)
     # each: (d tau_measured / d error, per sample), standard error of that error source
     theta_ddot: np.ndarray | None = None  # (n,) rad/s^2: fit the inertia term I theta''
+    # I = (1 + ratio) m (d^2 + z_c^2) instead of a free I; its standard error joins the CI.
+    inertia_ratio: float | None = None
+    inertia_ratio_se: float = 0.0
 
     def subset(self, mask: np.ndarray) -> FitData:
         return FitData(
@@ -45,7 +54,13 @@ class FitData:
             self.f_t[mask],
             [(s[mask], se) for s, se in self.systematic],
             None if self.theta_ddot is None else self.theta_ddot[mask],
+            self.inertia_ratio,
+            self.inertia_ratio_se,
         )
+
+    @property
+    def tied_inertia(self) -> bool:
+        return self.theta_ddot is not None and self.inertia_ratio is not None
 
 
 @dataclass
@@ -86,20 +101,30 @@ _FRICTION_BOUNDS = (-0.1, 0.1)
 _INERTIA_BOUNDS = (0.0, 10.0)
 
 
-def _extras(data: FitData, with_friction: bool) -> tuple[list[np.ndarray], list[tuple]]:
+def _extras(
+    data: FitData, with_friction: bool, linear: bool = False
+) -> tuple[list[np.ndarray], list[tuple]]:
+    """The extra columns and their bounds: friction, and a free inertia (always in the
+    linear warm start, where a tied one cannot be expressed)."""
     cols, bounds = [], []
     if with_friction:
         cols.append(data.f_t)
         bounds.append(_FRICTION_BOUNDS)
-    if data.theta_ddot is not None:
+    if data.theta_ddot is not None and (linear or not data.tied_inertia):
         cols.append(data.theta_ddot)
         bounds.append(_INERTIA_BOUNDS)
     return cols, bounds
 
 
 def _design(data: FitData, with_friction: bool) -> np.ndarray:
-    extras, _ = _extras(data, with_friction)
+    extras, _ = _extras(data, with_friction, linear=True)
     return np.column_stack([np.cos(data.theta), -np.sin(data.theta), *extras])
+
+
+def _inertia(data: FitData, x: np.ndarray, d: float) -> float:
+    if data.tied_inertia:
+        return float((1.0 + data.inertia_ratio) * x[0] * (d * d + x[1] ** 2))
+    return float(x[-1]) if data.theta_ddot is not None else 0.0
 
 
 def autocorrelation_time(resid: np.ndarray, max_lag: int = 50) -> float:
@@ -147,11 +172,13 @@ def _warm_start(data: FitData, d: float, g: float, with_friction: bool):
     coef, *_ = np.linalg.lstsq(A[inliers], data.tau[inliers], rcond=None)
     m0 = max(float(coef[0]) / (g * d), 1e-4)
     zc0 = float(np.clip(float(coef[1]) / (m0 * g), 1e-4, 5.0))
-    _, bounds = _extras(data, with_friction)
+    _, bounds = _extras(data, with_friction, linear=True)
     extra0 = [
         float(np.clip(c, lo + 1e-9, hi - 1e-9))
         for c, (lo, hi) in zip(coef[2:], bounds, strict=True)
     ]
+    if data.tied_inertia:
+        extra0 = extra0[:-1]  # the non-linear fit ties it to (m, z_c)
     return np.array([m0, zc0, *extra0]), inliers, scale
 
 
@@ -194,17 +221,23 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
             np.cos(p.data.theta[p.inliers]),
             np.sin(p.data.theta[p.inliers]),
             p.data.tau[p.inliers],
+            p.data.theta_ddot[p.inliers] * (1.0 + p.data.inertia_ratio)
+            if p.data.tied_inertia
+            else None,
         )
         for p in problems
     ]
+    r2 = d * d
     # Residuals in units of each model's noise scale, so one robust f_scale serves all.
     weights = [1.0 / s for s in scales]
 
     def residuals(x):
         out = np.empty(row)
-        for p, (c, s, tau), w in zip(problems, arrays, weights, strict=True):
+        for p, (c, s, tau, tdd), w in zip(problems, arrays, weights, strict=True):
             xp = x[p.cols]
             r = xp[0] * g * (d * c - xp[1] * s) - tau
+            if tdd is not None:
+                r = r + xp[0] * (r2 + xp[1] ** 2) * tdd
             for k, e in enumerate(p.extras):
                 r = r + xp[2 + k] * e
             out[p.rows] = w * r
@@ -212,10 +245,13 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
 
     def jacobian(x):
         J = np.zeros((row, col))
-        for p, (c, s, _), w in zip(problems, arrays, weights, strict=True):
+        for p, (c, s, _, tdd), w in zip(problems, arrays, weights, strict=True):
             xp = x[p.cols]
             J[p.rows, p.cols.start] = w * g * (d * c - xp[1] * s)
             J[p.rows, p.cols.start + 1] = -w * xp[0] * g * s
+            if tdd is not None:
+                J[p.rows, p.cols.start] += w * (r2 + xp[1] ** 2) * tdd
+                J[p.rows, p.cols.start + 1] += w * 2.0 * xp[0] * xp[1] * tdd
             for k, e in enumerate(p.extras):
                 J[p.rows, p.cols.start + 2 + k] = w * e
         return J
@@ -249,9 +285,13 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
         cov = JtJ_inv * s2 * tau_int
         # Systematic sources: a known error e shifts tau_measured by sens * e; the fit's
         # parameters then move by (J^T J)^-1 J^T (sens * e) (least squares is linear there).
-        for sens, se in p.data.systematic:
+        systematic = [(sens[p.inliers], se) for sens, se in p.data.systematic]
+        if p.data.tied_inertia:  # d tau / d ratio
+            tdd = p.data.theta_ddot[p.inliers]
+            systematic.append((x[0] * (r2 + x[1] ** 2) * tdd, p.data.inertia_ratio_se))
+        for sens, se in systematic:
             if np.isfinite(se) and se > 0:
-                shift = JtJ_inv @ (J.T @ sens[p.inliers])
+                shift = JtJ_inv @ (J.T @ sens)
                 cov = cov + np.outer(shift, shift) * se**2
         results.append(
             FitResult(
@@ -259,7 +299,7 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
                 z_c=float(x[1]),
                 theta_star=float(np.arctan2(d, x[1])),
                 friction_arm=float(x[2]) if p.with_friction else 0.0,
-                inertia=float(x[-1]) if p.data.theta_ddot is not None else 0.0,
+                inertia=_inertia(p.data, x, d),
                 cov=cov[:2, :2],
                 n=n,
                 n_eff=n / tau_int,
