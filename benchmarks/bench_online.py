@@ -34,10 +34,11 @@ def main() -> None:
         f"full fit on the online log: {(time.perf_counter() - t0) * 1e3:.1f} ms, "
         f"status {fit.status}"
     )
-    _bench_system(trial)
+    for lag in (0, 1):  # hardware, simulation (OnlineTipEstimator docstring)
+        _bench_system(trial, lag)
 
 
-def _bench_system(trial) -> None:
+def _bench_system(trial, wrench_lag_ticks: int) -> None:
     """The LeafSystem alone, fed by constant sources, stepped at 500 Hz."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -47,7 +48,12 @@ def _bench_system(trial) -> None:
 
     builder = DiagramBuilder()
     est = builder.AddSystem(
-        OnlineTipEstimator(trial.meta.geometry(), trial.meta, OnlineConfig(eta=0.1))
+        OnlineTipEstimator(
+            trial.meta.geometry(),
+            trial.meta,
+            OnlineConfig(eta=0.1),
+            wrench_lag_ticks=wrench_lag_ticks,
+        )
     )
     values = {
         "ft_sensor.wrench": np.r_[0, 0, 0, 0, 0, -1.0],
@@ -66,8 +72,9 @@ def _bench_system(trial) -> None:
     sim.AdvanceTo(10.0)
     per = (time.perf_counter() - t0) / 5000 * 1e6
     print(
-        f"OnlineTipEstimator periodic update in a diagram: {per:.1f} us per sample "
-        "(includes the simulator's event dispatch and six port evaluations)"
+        f"OnlineTipEstimator periodic update in a diagram, wrench_lag_ticks={wrench_lag_ticks}: "
+        f"{per:.1f} us per sample (includes the simulator's event dispatch and six port "
+        "evaluations)"
     )
 
 

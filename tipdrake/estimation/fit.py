@@ -227,7 +227,7 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
         )
         for p in problems
     ]
-    r2 = d * d
+    d2 = d * d
     # Residuals in units of each model's noise scale, so one robust f_scale serves all.
     weights = [1.0 / s for s in scales]
 
@@ -237,7 +237,7 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
             xp = x[p.cols]
             r = xp[0] * g * (d * c - xp[1] * s) - tau
             if tdd is not None:
-                r = r + xp[0] * (r2 + xp[1] ** 2) * tdd
+                r = r + xp[0] * (d2 + xp[1] ** 2) * tdd
             for k, e in enumerate(p.extras):
                 r = r + xp[2 + k] * e
             out[p.rows] = w * r
@@ -250,7 +250,7 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
             J[p.rows, p.cols.start] = w * g * (d * c - xp[1] * s)
             J[p.rows, p.cols.start + 1] = -w * xp[0] * g * s
             if tdd is not None:
-                J[p.rows, p.cols.start] += w * (r2 + xp[1] ** 2) * tdd
+                J[p.rows, p.cols.start] += w * (d2 + xp[1] ** 2) * tdd
                 J[p.rows, p.cols.start + 1] += w * 2.0 * xp[0] * xp[1] * tdd
             for k, e in enumerate(p.extras):
                 J[p.rows, p.cols.start + 2 + k] = w * e
@@ -288,7 +288,7 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
         systematic = [(sens[p.inliers], se) for sens, se in p.data.systematic]
         if p.data.tied_inertia:  # d tau / d ratio
             tdd = p.data.theta_ddot[p.inliers]
-            systematic.append((x[0] * (r2 + x[1] ** 2) * tdd, p.data.inertia_ratio_se))
+            systematic.append((x[0] * (d2 + x[1] ** 2) * tdd, p.data.inertia_ratio_se))
         for sens, se in systematic:
             if np.isfinite(se) and se > 0:
                 shift = JtJ_inv @ (J.T @ sens)

@@ -56,8 +56,9 @@ class OnlineTipEstimator(LeafSystem):
         # reading is not a force on the object).
         self._phase = self.DeclareVectorInputPort("phase", 1)
         self._state = self.DeclareAbstractState(AbstractValue.Make(self._fresh()))
-        # The last wrench_lag_ticks rows of the other inputs, oldest first.
-        self._held = self.DeclareAbstractState(AbstractValue.Make(()))
+        # The last wrench_lag_ticks rows of the other inputs, oldest first (a list mutated in
+        # place: setting a new value would copy it every sample).
+        self._held = self.DeclareAbstractState(AbstractValue.Make([]))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._on_sample)
         self.DeclarePeriodicUnrestrictedUpdateEvent(fit_period_s, 0.0, self._on_fit)
         state_ticket = {self.abstract_state_ticket(self._state)}
@@ -88,21 +89,22 @@ class OnlineTipEstimator(LeafSystem):
         return context.get_abstract_state(self._state).get_value()
 
     def _on_sample(self, context, state) -> None:
-        now = (
+        row = (
             context.get_time(),
             self._phase.Eval(context)[0],
             np.asarray(self._R.Eval(context)).reshape(3, 3),
-            np.array(self._p.Eval(context)),
+            self._p.Eval(context),
             float(self._theta.Eval(context)[0]),
             bool(self._visible.Eval(context)[0] > 0.5),
             float(self._theta_age.Eval(context)[0]) if self._theta_age.HasValue(context) else 0.0,
         )
-        rows = context.get_abstract_state(self._held).get_value() + (now,)
-        held = rows[-self._lag :] if self._lag else ()
-        state.get_mutable_abstract_state(self._held).set_value(held)
-        if len(rows) <= self._lag:
-            return
-        t, phase, R_WS, p_W, theta, visible, age = rows[0]
+        if self._lag:
+            held: list = state.get_mutable_abstract_state(self._held).get_mutable_value()
+            held.append(row)
+            if len(held) <= self._lag:
+                return
+            row = held.pop(0)
+        t, phase, R_WS, p_W, theta, visible, age = row
         if phase == float(Phase.TARE):
             return
         est: OnlineEstimator = state.get_mutable_abstract_state(self._state).get_mutable_value()
