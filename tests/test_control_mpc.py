@@ -57,13 +57,18 @@ def test_speed_reaches_the_cap_far_from_f_safe():
     plan = scheduler.solve(math.radians(2.0), LIMITS.v_max, G, MODEL, F_SAFE)
     assert plan.status == "ok"
     np.testing.assert_allclose(plan.v_plan, LIMITS.v_max, atol=TOL_V)
-    # From rest it speeds up at a_speed_up (gentler than the braking bound) up to the cap
-    # (the smoothing rounds the corner).
-    plan = SpeedScheduler(LIMITS).solve(math.radians(2.0), 0.0, G, MODEL, F_SAFE)
+    # From the floor it speeds up at a_speed_up (gentler than the braking bound) up to the
+    # cap (the smoothing rounds the corner).
+    plan = SpeedScheduler(LIMITS).solve(math.radians(2.0), LIMITS.v_min, G, MODEL, F_SAFE)
     assert LIMITS.a_speed_up < LIMITS.a_max
-    ramp = LIMITS.a_speed_up * scheduler.dt * np.arange(1, 10)
-    np.testing.assert_allclose(plan.v_plan[:9], ramp, atol=TOL_V)
-    np.testing.assert_allclose(plan.v_plan[9], LIMITS.v_max, atol=2e-4)
+    ramp = LIMITS.v_min + LIMITS.a_speed_up * scheduler.dt * np.arange(1, 11)
+    corner = int(np.argmax(ramp >= LIMITS.v_max))
+    np.testing.assert_allclose(plan.v_plan[:corner], ramp[:corner], atol=TOL_V)
+    np.testing.assert_allclose(plan.v_plan[corner + 1 :], LIMITS.v_max, atol=2e-4)
+    # From rest (below the floor) the first step is the floor, reached within a_speed_up.
+    plan = SpeedScheduler(LIMITS).solve(math.radians(2.0), 0.0, G, MODEL, F_SAFE)
+    assert plan.status == "ok"
+    assert plan.v_plan[0] == pytest.approx(LIMITS.v_min, abs=TOL_V)
 
 
 def test_tipping_rate_bound_caps_the_speed_on_a_short_lever():
@@ -215,8 +220,8 @@ def _retract(st: PushState, tilt, until) -> tuple[PushState, np.ndarray]:
 def test_retract_ends_slowly_where_the_fit_ends():
     """From settle_tilt down to fit_tilt the retract runs at the paper's speed (the low end of
     the tilt carries the mass), braking at a_max to be there in time; below the fit cut the
-    cap returns. Every change of speed stays within a_max, and a tilt that dithers across the
-    band's edges does not make the speed dither."""
+    cap returns, reached at a_exit. Every change of speed above the cut stays within a_max,
+    and a tilt that dithers across the band's edges does not make the speed dither."""
     rng = np.random.default_rng(0)
     _, rows = _retract(
         PushState(phase=Phase.RETRACT, s=0.03, s_contact=0.0, t_contact=0.0),
@@ -224,7 +229,9 @@ def test_retract_ends_slowly_where_the_fit_ends():
         until=lambda st: st.s * G <= math.radians(0.2),
     )
     theta, speed, accel = rows[:, 0] * G, rows[:, 1], rows[:, 2]
-    assert np.all(np.abs(accel) <= LIMITS.a_max + 1e-9)
+    assert np.all(np.abs(accel) <= LIMITS.a_exit + 1e-9)
+    assert np.all(np.abs(accel[theta > LIMITS.fit_tilt + math.radians(0.3)]) <= LIMITS.a_max + 1e-9)
+    assert LIMITS.a_exit > LIMITS.a_max and np.abs(accel).max() > LIMITS.a_max
     band = (theta > LIMITS.fit_tilt + math.radians(0.6)) & (theta < LIMITS.settle_tilt - 1e-3)
     assert band.any() and np.all(-speed[band] <= LIMITS.v_cautious + 1e-9)
     assert (-speed[theta > math.radians(5.0)]).max() == pytest.approx(LIMITS.speed_cap(G))
@@ -236,14 +243,14 @@ def test_retract_returns_fast_once_out_of_contact_and_stops_at_the_start():
     """Behind the touch point the fingertip is in free space: v_free at a_free, then a stop
     at s = 0 without passing it. In front of it the quasistatic cap holds."""
     st, rows = _retract(
-        PushState(phase=Phase.RETRACT, s=0.02, s_contact=0.012, t_contact=0.0),
+        PushState(phase=Phase.RETRACT, s=0.04, s_contact=0.032, t_contact=0.0),
         tilt=lambda s: 0.0,
         until=lambda st: st.phase != Phase.RETRACT,
     )
     assert st.phase == Phase.HOLD and st.s == 0.0
     s, v, a = rows.T
     assert np.all(s >= 0.0)
-    in_contact = s > 0.012
+    in_contact = s > 0.032
     assert np.all(-v[in_contact] <= LIMITS.speed_cap(G) + 1e-9)
     assert -v.min() == pytest.approx(LIMITS.v_free)
     assert np.all(np.abs(a[:-1]) <= LIMITS.a_free + 1e-9)

@@ -38,7 +38,12 @@ feasible and the finger brakes as hard as allowed.
 
 Whatever the model's error, the overshoot past the true trigger tilt stays below
 omega_max * latency_s (0.3 deg by default), since the speed never exceeds the tipping-rate
-cap; a good model brings it down to dtheta_dx v_min latency_s (~0.03 deg for the box).
+cap; a good model brings it down to dtheta_dx v_min latency_s (~0.06 deg for the box).
+v_min is the paper's 5 mm/s: the push reaches the trigger as the constant-speed baseline
+does, so it overshoots no further than the baseline and the fit sees the same tilt range.
+Crawling in at 2 mm/s had cut that range by 0.1-0.4 deg, and the slope (z_c) information
+grows with the range squared (measured: the flashlight's z_c SD at eta 0.65 under replayed
+noise fell from 1.66 to 1.53 %, the constant speed's being 1.26 %).
 
 The retract uses the same quasistatic limits without the F_safe constraint: the retract data
 are fitted too (`retract_speed`). It ends as the push began, slowly: the ends of the tilt
@@ -47,8 +52,9 @@ to the estimator's fit cut (`fit_tilt`) it runs at most at v_cautious, the paper
 Measured (benchmarks/bench_closed_loop.py --noiseless --replay-noise 200): the MPC's mass
 bias under noise was 0.02-0.14 points below the constant speed's on 11 of 12 pairs, and is
 now within 0.09 of it, on either side. Once the fingertip is behind the point where it
-first touched the face it is out of contact, and returns at v_free (and a_free), which pays
-for the slow end: the cycle stays at 0.34-0.47 of the constant speed's.
+first touched the face it is out of contact, and returns at v_free (and a_free); below the
+fit cut it speeds up at a_exit. Those pay for the slow end and the faster crawl-in: the
+cycle stays at 0.34-0.47 of the constant speed's.
 """
 
 from __future__ import annotations
@@ -80,7 +86,7 @@ class SpeedLimits:
     """
 
     v_max: float = 0.02  # m/s, fingertip speed cap
-    v_min: float = 0.002  # m/s, never stall while pushing
+    v_min: float = 0.005  # m/s, never stall while pushing; the speed the trigger is met at
     a_max: float = 0.05  # m/s^2, braking (what keeps the trigger safe) and the retract
     # m/s^2, speeding up in the push. Every change of speed in contact is a torque I theta''
     # (object and tool) that the fit models only through a smoothed theta''; at a_max the
@@ -93,8 +99,11 @@ class SpeedLimits:
     # EstimatorSettings.min_fit_tilt: below it nothing is fitted, so the speed cap returns).
     settle_tilt: float = math.radians(2.0)
     fit_tilt: float = math.radians(1.0)
-    v_free: float = 0.05  # m/s, the return out of contact (behind the touch point)
-    a_free: float = 0.5  # m/s^2, ditto
+    # m/s^2, the retract's speed-up below fit_tilt: nothing there is fitted, so the torque
+    # ripple that bounds a_speed_up does not matter; gentle enough for the object to follow.
+    a_exit: float = 0.2
+    v_free: float = 0.1  # m/s, the return out of contact (behind the touch point)
+    a_free: float = 1.0  # m/s^2, ditto
 
     def __post_init__(self) -> None:
         bad = [f"{k}={v}" for k, v in vars(self).items() if not (math.isfinite(v) and v > 0)]
@@ -303,9 +312,10 @@ class SpeedScheduler:
 
     def _reachable_start(self, v_prev: float, v_lo: float, v_hi: float) -> float:
         """v_prev clipped to where [v_lo, v_hi] is one acceleration step away (a push from
-        rest, or a speed above a cap that just dropped), so the bounds stay consistent."""
-        step = self.limits.a_max * self.dt
-        return float(np.clip(v_prev, v_lo - step, v_hi + step))
+        rest, or a speed above a cap that just dropped), so the bounds stay consistent:
+        a_speed_up below the band (a_speed_up dt may be under v_min), a_max above it."""
+        lim = self.limits
+        return float(np.clip(v_prev, v_lo - lim.a_speed_up * self.dt, v_hi + lim.a_max * self.dt))
 
     def _forget(self) -> None:
         """A plan not from the QP: nothing to warm-start from or to take a hint from."""
@@ -381,7 +391,12 @@ class SpeedScheduler:
 
 
 def retract_speed(
-    limits: SpeedLimits, v_prev: float, dtheta_dx: float, period: float, slow: bool = False
+    limits: SpeedLimits,
+    v_prev: float,
+    dtheta_dx: float,
+    period: float,
+    slow: bool = False,
+    accel: float | None = None,
 ) -> float:
     """Signed fingertip speed along the push (negative: retracting) for the next period.
 
@@ -390,14 +405,15 @@ def retract_speed(
     grows back as theta falls). The speed ramps from v_prev at a_max: the reversal from
     the push is acceleration-bounded as well, and so is every change of speed after it.
     slow: in the retract's slow end (`settle_start_tilt` down to limits.fit_tilt), where
-    the target is v_cautious.
+    the target is v_cautious. accel: the ramp rate instead of a_max (limits.a_exit below the
+    fit cut).
     """
     g = dtheta_dx if math.isfinite(dtheta_dx) and dtheta_dx > 0.0 else math.inf
     v_cap = limits.speed_cap(g) if math.isfinite(g) else limits.v_min
     if slow:
         v_cap = min(v_cap, limits.v_cautious)
     v_start = v_prev if math.isfinite(v_prev) else 0.0
-    step = limits.a_max * period
+    step = (limits.a_max if accel is None else accel) * period
     return float(np.clip(-v_cap, v_start - step, v_start + step))
 
 

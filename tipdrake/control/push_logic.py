@@ -3,9 +3,10 @@
 tare (at rest, out of contact) -> approach (slowly, until contact) -> push (constant height,
 orientation locked; speed from the MPC or constant) -> retract (on the estimator's trigger
 or the safety monitor's abort, back to the start; with the MPC, slowly over the last degree
-the fit uses, then fast once out of contact) -> hold (the object rests; the log gets its
-after-contact samples). The output is s, the fingertip's travel along the push direction
-from the start point; the LeafSystem turns it into a pose for differential IK.
+the fit uses, then faster below it and fast once out of contact) -> hold (the object rests;
+the log gets its after-contact samples). The output is s, the fingertip's travel along the
+push direction from the start point; the LeafSystem turns it into a pose for differential
+IK.
 """
 
 from __future__ import annotations
@@ -187,7 +188,14 @@ class PushLogic:
                 st.settle = 1
             if st.settle == 1 and theta < lim.fit_tilt:
                 st.settle = 2
-            v = retract_speed(lim, st.v, self.dtheta_dx, dt, slow=st.settle == 1)
+            v = retract_speed(
+                lim,
+                st.v,
+                self.dtheta_dx,
+                dt,
+                slow=st.settle == 1,
+                accel=lim.a_exit if st.settle == 2 else None,
+            )
         # Brake so as to stop at the start point (s = 0) instead of passing it: the fastest
         # speed from which steps of dt, each a_stop dt slower, cover at most s (the
         # continuous sqrt(2 a s) brakes harder than a_stop over the last steps).
