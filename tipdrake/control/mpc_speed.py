@@ -53,8 +53,11 @@ Measured (benchmarks/bench_closed_loop.py --noiseless --replay-noise 200): the M
 bias under noise was 0.02-0.14 points below the constant speed's on 11 of 12 pairs, and is
 now within 0.09 of it, on either side. Once the fingertip is behind the point where it
 first touched the face it is out of contact, and returns at v_free (and a_free); below the
-fit cut it speeds up at a_exit. Those pay for the slow end and the faster crawl-in: the
-cycle stays at 0.34-0.47 of the constant speed's.
+fit cut it speeds up at a_exit. Those pay for the slow end and the faster crawl-in. What
+is left of the cycle budget (`cycle_budget` of the constant speed's cycle, predicted at the
+trigger: tipdrake.control.cycle_budget) buys a slow start of the retract too, at most
+`top_band` of tilt at v_cautious: the top of the range is the other end the slope (z_c)
+information lies at. The cycle is 0.37-0.47 of the constant speed's.
 """
 
 from __future__ import annotations
@@ -104,6 +107,12 @@ class SpeedLimits:
     a_exit: float = 0.2
     v_free: float = 0.1  # m/s, the return out of contact (behind the touch point)
     a_free: float = 1.0  # m/s^2, ditto
+    # The retract's slow top (tipdrake.control.cycle_budget): at most top_band of tilt at
+    # v_cautious, as much as keeps the predicted cycle within cycle_budget of the predicted
+    # constant-speed one. Measured, 0.48 gave real ratios up to 0.49 (the slow reversal's
+    # unloading of the contact costs more than the rigid prediction), so there is margin.
+    top_band: float = math.radians(1.0)
+    cycle_budget: float = 0.46
 
     def __post_init__(self) -> None:
         bad = [f"{k}={v}" for k, v in vars(self).items() if not (math.isfinite(v) and v > 0)]

@@ -16,6 +16,7 @@ import enum
 import math
 from dataclasses import dataclass
 
+from tipdrake.control.cycle_budget import top_band
 from tipdrake.control.mpc_speed import (
     ForceModel,
     SpeedLimits,
@@ -67,6 +68,9 @@ class PushState:
     # tag's noise (0.2 deg a frame) neither toggles the speed nor ends the slow part early.
     settle: int = 0
     theta_lp: float = math.nan
+    # The retract's slow top (tipdrake.control.cycle_budget), set at the trigger: slow while
+    # the low-passed tilt is above top_tilt.
+    top_tilt: float = math.inf
     reason: str = ""
 
     def __deepcopy__(self, memo) -> PushState:
@@ -131,6 +135,8 @@ class PushLogic:
                 self._enter(st, Phase.ABORT_RETRACT, t, "safety abort")
             elif retract:
                 self._enter(st, Phase.RETRACT, t)
+                if self.scheduler is not None:
+                    st.top_tilt = self._top_tilt(st, t)
             elif st.s - st.s_contact > c.max_push:
                 self._enter(st, Phase.ABORT_RETRACT, t, "pushed the travel limit without trigger")
             else:
@@ -170,6 +176,25 @@ class PushLogic:
             st.a_cmd = min(bound, abs(st.v_target - st.v) / c.mpc_period_s)
         return self._ramp(st.v, st.v_target, dt, st.a_cmd)
 
+    def _tilt_now(self, st: PushState) -> float:
+        """The low-passed tilt with its lag behind a ramp added back from the speed."""
+        return st.theta_lp + TILT_LP_S * st.v * self.dtheta_dx
+
+    def _top_tilt(self, st: PushState, t: float) -> float:
+        """At the trigger: the tilt down to which the retract may stay slow (inf: not)."""
+        theta = self._tilt_now(st)
+        band = top_band(
+            self.limits,
+            theta,
+            st.s,
+            st.s_contact,
+            st.s_contact - FREE_MARGIN,
+            self.dtheta_dx,
+            t - st.t_contact,
+            self.config.speed,
+        )
+        return theta - band if band > 0.0 else math.inf
+
     def _retract_speed(self, st: PushState, dt: float) -> float:
         c = self.config
         lim = self.limits
@@ -183,7 +208,8 @@ class PushLogic:
             v, a_stop = max(-lim.v_free, st.v - lim.a_free * dt), lim.a_free
         else:
             # The low-pass lags a ramp by its time constant: add it back from the speed.
-            theta = st.theta_lp + TILT_LP_S * st.v * self.dtheta_dx
+            theta = self._tilt_now(st)
+            top = st.settle == 0 and theta > st.top_tilt
             if st.settle == 0 and theta < settle_start_tilt(lim, st.v, self.dtheta_dx):
                 st.settle = 1
             if st.settle == 1 and theta < lim.fit_tilt:
@@ -193,7 +219,7 @@ class PushLogic:
                 st.v,
                 self.dtheta_dx,
                 dt,
-                slow=st.settle == 1,
+                slow=st.settle == 1 or top,
                 accel=lim.a_exit if st.settle == 2 else None,
             )
         # Brake so as to stop at the start point (s = 0) instead of passing it: the fastest

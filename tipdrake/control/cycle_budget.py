@@ -1,0 +1,109 @@
+"""The MPC's cycle budget: how much slow retract it can afford at the top of the tilt (pure).
+
+The MPC has to finish its cycle in at most half the time of the paper's constant-speed push
+(issue 4); on the short tilt ranges (eta 0.65) it has about half the samples, and the ends
+of the range carry the information. So at the trigger it predicts both cycles from the
+push's own travel and spends what is left of `SpeedLimits.cycle_budget` on a slow top to
+its retract (at v_cautious, at most `SpeedLimits.top_band` of tilt), the retract's other end
+being slow already.
+
+Predictions are closed-form (trapezoidal speed profiles at the retract's speed caps and
+acceleration bounds) rather than a rollout of the push logic: the trigger is the one
+instant where the controller must answer at once.
+"""
+
+from __future__ import annotations
+
+import math
+
+from tipdrake.control.mpc_speed import SpeedLimits
+
+_BISECTIONS = 30
+
+
+def travel_time(
+    distance: float, v_start: float, v_cruise: float, accel: float, v_end: float | None = None
+) -> float:
+    """Time to cover `distance` (m) from speed v_start, changing speed at `accel` towards
+    v_cruise and, if v_end is given, changing again in time to arrive at v_end (speeds
+    are magnitudes, m/s). Without room to reach v_cruise, the profile is a triangle."""
+    if distance <= 0.0:
+        return 0.0
+    end = v_cruise if v_end is None else v_end
+    d_start = abs(v_cruise**2 - v_start**2) / (2.0 * accel)
+    d_end = abs(v_cruise**2 - end**2) / (2.0 * accel)
+    if d_start + d_end <= distance:
+        ramps = (abs(v_cruise - v_start) + abs(v_cruise - end)) / accel
+        return ramps + (distance - d_start - d_end) / v_cruise
+    if v_end is None:  # speeding up all the way
+        return (math.sqrt(v_start**2 + 2.0 * accel * distance) - v_start) / accel
+    peak = math.sqrt(max(v_start**2, end**2, (2.0 * accel * distance + v_start**2 + end**2) / 2))
+    return (2.0 * peak - v_start - end) / accel
+
+
+def retract_time(
+    limits: SpeedLimits,
+    theta: float,
+    s: float,
+    s_free: float,
+    dtheta_dx: float,
+    top_band: float = 0.0,
+) -> float:
+    """Predicted duration (s) of the MPC's retract from rest at tilt theta (rad) and travel s
+    (m) back to the start (s = 0), with a slow top of `top_band` rad. s_free: the travel
+    behind which the fingertip is out of contact. The tilt follows theta - dtheta_dx (s -
+    s_now), the contact kinematics at rest (no compliance)."""
+    g = dtheta_dx
+    v_cap = limits.speed_cap(g)
+    v_slow = min(limits.v_cautious, v_cap)
+    band = min(max(top_band, 0.0), max(theta - limits.settle_tilt, 0.0))
+    fast = max(theta - band - limits.settle_tilt, 0.0) / g
+    low = max(min(theta, limits.settle_tilt) - limits.fit_tilt, 0.0) / g
+    s_fit = s - max(theta - limits.fit_tilt, 0.0) / g
+    exit_ = max(s_fit - s_free, 0.0)
+    t = travel_time(band / g, 0.0, v_slow, limits.a_max)
+    t += travel_time(fast, v_slow if band > 0.0 else 0.0, v_cap, limits.a_max, v_end=v_slow)
+    t += low / v_slow
+    t += travel_time(exit_, v_slow, v_cap, limits.a_exit)
+    v_out = min(v_cap, math.sqrt(v_slow**2 + 2.0 * limits.a_exit * exit_))
+    return t + travel_time(min(s_free, s), v_out, limits.v_free, limits.a_free, v_end=0.0)
+
+
+def constant_cycle(s: float, s_contact: float, speed: float) -> float:
+    """The paper's constant-speed cycle for this push (s): from contact at s_contact to the
+    trigger at s and back to the start, all at `speed`. It leaves out that run's own
+    overshoot past the trigger, so it errs low (the budget with it)."""
+    return (2.0 * s - s_contact) / speed
+
+
+def top_band(
+    limits: SpeedLimits,
+    theta: float,
+    s: float,
+    s_contact: float,
+    s_free: float,
+    dtheta_dx: float,
+    elapsed: float,
+    speed: float,
+) -> float:
+    """Width (rad) of the retract's slow top that the budget affords, at the trigger: tilt
+    theta, travel s, `elapsed` s since contact; `speed` is the constant-speed baseline's.
+    0 when the default retract alone already fills the budget (or an input is unusable)."""
+    values = (theta, s, s_contact, s_free, dtheta_dx, elapsed, speed)
+    if not all(math.isfinite(x) for x in values) or dtheta_dx <= 0.0 or speed <= 0.0:
+        return 0.0
+    budget = limits.cycle_budget * constant_cycle(s, s_contact, speed) - elapsed
+
+    def cost(band: float) -> float:
+        return retract_time(limits, theta, s, s_free, dtheta_dx, band)
+
+    widest = min(limits.top_band, max(theta - limits.settle_tilt, 0.0))
+    if cost(0.0) >= budget or widest <= 0.0:
+        return 0.0
+    if cost(widest) <= budget:
+        return widest
+    lo, hi = 0.0, widest  # cost grows with the band: bisect for the widest that fits
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if cost(mid) <= budget else (lo, mid)
+    return lo
