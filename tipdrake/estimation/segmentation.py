@@ -72,14 +72,28 @@ def contact_mask(
     return excess > threshold
 
 
-def _longest_run(mask: np.ndarray, bridge: int) -> tuple[int, int] | None:
-    """[start, stop) of the longest run of True, bridging gaps of up to `bridge` samples."""
+def _longest_run(
+    mask: np.ndarray, bridge: int, s: np.ndarray | None = None
+) -> tuple[int, int] | None:
+    """[start, stop) of the longest run of True, bridging gaps of up to `bridge` samples,
+    and, given the fingertip's travel s along the push, any gap the fingertip spends ahead
+    of where the run before it began: there it is still pressing the leaning object, so a
+    force under the noise floor (a light object near F_safe, pushed slowly) is not the end
+    of contact."""
     idx = np.flatnonzero(mask)
     if len(idx) == 0:
         return None
     breaks = np.flatnonzero(np.diff(idx) > bridge + 1)
     starts = np.concatenate([[idx[0]], idx[breaks + 1]])
     stops = np.concatenate([idx[breaks], [idx[-1]]]) + 1
+    if s is not None:
+        keep = [0]  # runs that start a new contact; the others continue the one before
+        for j in range(1, len(starts)):
+            touch = s[starts[keep[-1]]]
+            if np.min(s[stops[j - 1] : starts[j]]) <= touch:
+                keep.append(j)
+        ends = [*(np.array(keep[1:]) - 1), len(starts) - 1]
+        starts, stops = starts[keep], stops[ends]
     k = int(np.argmax(stops - starts))
     return int(starts[k]), int(stops[k])
 
@@ -106,8 +120,9 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
     # floor for a moment (finger friction flips): contact is one run, bridged over 1 s gaps.
     bridge = _smoothing_window(t, 1.0)
     noise = force_noise_sd(force)
+    travel = p @ push_dir
     first = contact_mask(t, force, noise_sd=noise)
-    run = _longest_run(first, bridge)
+    run = _longest_run(first, bridge, travel)
     if run is None:
         raise ValueError("no contact found: the force never rises above the noise floor")
     margin = _smoothing_window(t, 0.1)
@@ -122,7 +137,7 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
     baseline, se, source = _fit_baseline(t, force, before, after, min_free)
     corrected = force - baseline
     again = contact_mask(t, corrected, baseline=np.zeros(3), noise_sd=noise)
-    contact = _longest_run(again, bridge) or run
+    contact = _longest_run(again, bridge, travel) or run
 
     s = (p - p[contact[0]]) @ push_dir
     s_smooth = uniform_filter1d(s, w, mode="nearest")
