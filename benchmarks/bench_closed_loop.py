@@ -21,8 +21,10 @@ F/T noise) that reaction moved z_c by -0.3, +0.8 and +1.8 points, against a scat
 1.7 % from the noise itself. So with enough draws (a refit takes ~10 ms: 200 draws of all
 24 logs take under a minute) the mean is each controller's bias and the SD its scatter,
 which three noisy seeds cannot resolve: a shorter cycle has fewer samples, and the scatter
-shows what that costs. Dropped and flipped frames are left out; the sweep (`tipdrake
-reproduce`) has the full noise model in the loop.
+shows what that costs. Per pair it also prints the MPC's accuracy gap to the constant speed
+with its standard error over the draws (draw i adds the same random stream to both logs),
+so a gap within 2 SE is one that N draws cannot tell from none. Dropped and flipped frames
+are left out; the sweep (`tipdrake reproduce`) has the full noise model in the loop.
 
     /work/venv/bin/python benchmarks/bench_closed_loop.py [--jobs 2] [--objects box,heart]
         [--etas 0.1] [--seeds 3] [--noiseless [--replay-noise 200]] [--out DIR]
@@ -121,9 +123,10 @@ def _replay_noise(specs, trials_dir: Path, draws: int) -> None:
         by_pair.setdefault((spec.object, spec.eta), {}).setdefault(spec.controller, []).append(
             errors
         )
-    gaps = []
+    gaps, unresolved = [], []
     for (obj, eta), ctrls in sorted(by_pair.items()):
         acc = {}
+        per_draw = {}
         for ctrl in ("mpc", "constant"):
             e = np.concatenate(ctrls[ctrl])
             ok = e[np.all(np.isfinite(e), axis=1)]
@@ -132,6 +135,7 @@ def _replay_noise(specs, trials_dir: Path, draws: int) -> None:
                 print(f"{obj:<11}{eta:>5g}  {ctrl:<9}{'no estimate':>32}")
                 continue
             acc[ctrl] = float(np.mean(np.max(np.abs(ok), axis=1)))
+            per_draw[ctrl] = np.max(np.abs(e), axis=1)  # NaN where refused
             mean, sd = 100 * ok.mean(axis=0), 100 * ok.std(axis=0)
             print(
                 f"{obj:<11}{eta:>5g}  {ctrl:<9}{mean[0]:>+8.2f} +-{sd[0]:5.2f}"
@@ -140,7 +144,15 @@ def _replay_noise(specs, trials_dir: Path, draws: int) -> None:
         gap = acc["mpc"] - acc["constant"]
         if math.isfinite(gap):
             gaps.append(gap)
+            d = per_draw["mpc"] - per_draw["constant"]
+            d = d[np.isfinite(d)]
+            se = float(np.std(d) / math.sqrt(len(d))) if len(d) > 1 else math.nan
+            print(f"{'':<16}MPC - constant accuracy {100 * gap:+.3f} +- {100 * se:.3f} points (SE)")
+            if gap > 0 and not gap > 2.0 * se:
+                unresolved.append(f"{obj} {eta:g}")
     _verdict(gaps, "replayed noise")
+    if unresolved:
+        print(f"within 2 SE of equal (not resolved by {draws} draws): {', '.join(unresolved)}")
 
 
 def main() -> None:
