@@ -56,8 +56,8 @@ first touched the face it is out of contact, and returns at v_free (and a_free);
 fit cut it speeds up at a_exit. Those pay for the slow end and the faster crawl-in. What
 is left of the cycle budget (`cycle_budget` of the constant speed's cycle, predicted at the
 trigger: tipdrake.control.cycle_budget) buys a slow start of the retract too, at most
-`top_band` of tilt at v_cautious: the top of the range is the other end the slope (z_c)
-information lies at. The cycle is 0.37-0.47 of the constant speed's.
+`top_band` of tilt at v_cautious: the slope (z_c) information lies at the top of the range
+as the mass's lies at its low end. The cycle is 0.37-0.47 of the constant speed's.
 """
 
 from __future__ import annotations
@@ -413,8 +413,9 @@ def retract_speed(
     too, so the same quasistatic cap applies; there is no F_safe constraint (the force
     grows back as theta falls). The speed ramps from v_prev at a_max: the reversal from
     the push is acceleration-bounded as well, and so is every change of speed after it.
-    slow: in the retract's slow end (`settle_start_tilt` down to limits.fit_tilt), where
-    the target is v_cautious. accel: the ramp rate instead of a_max (limits.a_exit below the
+    slow: in one of the retract's slow parts (its top, from the trigger down to the budget's
+    top_tilt; its end, `settle_start_tilt` down to limits.fit_tilt), where the target is
+    v_cautious. accel: the ramp rate instead of a_max (limits.a_exit below the
     fit cut).
     """
     g = dtheta_dx if math.isfinite(dtheta_dx) and dtheta_dx > 0.0 else math.inf

@@ -72,12 +72,10 @@ def contact_mask(
     return excess > threshold
 
 
-def _longest_run(
-    mask: np.ndarray, bridge: int, s: np.ndarray | None = None
-) -> tuple[int, int] | None:
-    """[start, stop) of the longest run of True, bridging gaps of up to `bridge` samples,
-    and, given the fingertip's travel s along the push, any gap the fingertip spends ahead
-    of where the run before it began: there it is still pressing the leaning object, so a
+def _longest_run(mask: np.ndarray, bridge: int, s: np.ndarray) -> tuple[int, int] | None:
+    """[start, stop) of the longest run of True, bridging gaps of up to `bridge` samples
+    and any gap the fingertip (travel s along the push) spends ahead of where the run
+    before it began: there it is still pressing the leaning object, so a
     force under the noise floor (a light object near F_safe, pushed slowly) is not the end
     of contact."""
     idx = np.flatnonzero(mask)
@@ -86,14 +84,12 @@ def _longest_run(
     breaks = np.flatnonzero(np.diff(idx) > bridge + 1)
     starts = np.concatenate([[idx[0]], idx[breaks + 1]])
     stops = np.concatenate([idx[breaks], [idx[-1]]]) + 1
-    if s is not None:
-        keep = [0]  # runs that start a new contact; the others continue the one before
-        for j in range(1, len(starts)):
-            touch = s[starts[keep[-1]]]
-            if np.min(s[stops[j - 1] : starts[j]]) <= touch:
-                keep.append(j)
-        ends = [*(np.array(keep[1:]) - 1), len(starts) - 1]
-        starts, stops = starts[keep], stops[ends]
+    keep = [0]  # runs that start a new contact; the others continue the one before
+    for j in range(1, len(starts)):
+        if np.min(s[stops[j - 1] : starts[j]]) <= s[starts[keep[-1]]]:
+            keep.append(j)
+    ends = [*(np.array(keep[1:]) - 1), len(starts) - 1]
+    starts, stops = starts[keep], stops[ends]
     k = int(np.argmax(stops - starts))
     return int(starts[k]), int(stops[k])
 
