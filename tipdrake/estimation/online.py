@@ -29,8 +29,24 @@ class OnlineConfig:
     force_tau_s: float = 0.02  # low-pass time constant of the trigger's force
     min_contact_s: float = 0.5  # no trigger before this long in contact
     debounce_s: float = 0.03  # the force must stay below eta F_max this long
-    min_drop: float = 0.1  # tipping has begun once the force fell this far below F_max
+    # Tipping has begun once the push force, low-passed over tipping_tau_s, fell below its
+    # peak by min_drop of it or by drop_sds SDs of its noise (measured out of contact),
+    # whichever is more. The force peaks where tipping starts (it rises while the contact
+    # loads), so the call comes after the peak. The force model is fitted only from then
+    # on, so the MPC pushes at the cautious speed until it is: 10 % held it back for the
+    # first 3.4 deg of the heart's 9.7 at eta 0.65. The noise floor matters on a soft
+    # contact, whose slow loading ramp noise can dip below its running maximum: at k = 100
+    # N/m and the default noise a bare 10 % rule called tipping 2 s before the peak.
+    min_drop: float = 0.05
+    drop_sds: float = 6.0
+    tipping_tau_s: float = 0.1  # s; the call is not urgent, so filter more than the trigger
     model_min_samples: int = 50  # tipping samples before the force model is "valid"
+    # s, the low-pass of each of the two differences that take the fingertip's acceleration
+    # from its positions. With the log's tool_mass, the tool's inertial force m_tool a is
+    # removed from what the trigger and the model see, as the offline fit removes it: the
+    # F/T reads it too, and the MPC braking at 0.05 m/s^2 into the trigger with the 0.32 kg
+    # tool lowered the reading by 16 mN, which fired the heart's trigger 0.4 deg early.
+    accel_tau_s: float = 0.015
     # m, the known lever of finger friction about the logged point (a ball fingertip's
     # radius). The online model is fitted on the push alone, where friction cannot be told
     # apart from the weight (the offline joint fit can): without this correction theta* is
@@ -72,6 +88,8 @@ class OnlineEstimator:
         self.force = 0.0  # filtered push-direction force, N
         self.torque = 0.0  # filtered torque about the pivot axis, N m
         self.f_max = math.nan
+        self._slow_force = 0.0  # the push force low-passed over tipping_tau_s, N
+        self._slow_max = -math.inf  # its peak since contact, N
         self.contact = False
         self.contact_since = math.nan
         self.tipping = False
@@ -91,6 +109,14 @@ class OnlineEstimator:
         self._bias_sum = [0.0, 0.0, 0.0]
         self._bias_n = 0
         self.bias = (0.0, 0.0, 0.0)
+        # Welford sums of the raw push-direction force out of contact: its noise SD.
+        self._noise_mean = 0.0
+        self._noise_m2 = 0.0
+        # The fingertip's filtered velocity and acceleration in W, for the tool's inertia.
+        self._tool_mass = float(meta.tool_mass or 0.0)
+        self._p_last: tuple[float, float, float] | None = None
+        self._vel = [0.0, 0.0, 0.0]
+        self.accel = [0.0, 0.0, 0.0]
 
     def __deepcopy__(self, memo) -> OnlineEstimator:
         """Shared, not copied. Drake copies a system's abstract state on every unrestricted
@@ -110,15 +136,24 @@ class OnlineEstimator:
         px, py, pz = float(p_W[0]), float(p_W[1]), float(p_W[2])
         visible = 1.0 if tag_visible else 0.0
         self._buf.append((t, fx, fy, fz, px, py, pz, theta, visible, tilt_age))
+        dt = t - self._last_t if self._last_t == self._last_t else 0.0  # NaN-safe first
+        self._last_t = t
+        if self._tool_mass > 0.0:
+            self._track_accel(dt, px, py, pz)
+            m, a = self._tool_mass, self.accel
+            fx, fy, fz = fx - m * a[0], fy - m * a[1], fz - m * a[2]
         if not self.contact and not self.retract:
             b = self._bias_sum
             b[0], b[1], b[2] = b[0] + fx, b[1] + fy, b[2] + fz
             self._bias_n += 1
             n = self._bias_n
             self.bias = (b[0] / n, b[1] / n, b[2] / n)
+            u = self._push_dir
+            raw = fx * u[0] + fy * u[1] + fz * u[2]
+            delta = raw - self._noise_mean
+            self._noise_mean += delta / n
+            self._noise_m2 += delta * (raw - self._noise_mean)
         fx, fy, fz = fx - self.bias[0], fy - self.bias[1], fz - self.bias[2]
-        dt = t - self._last_t if self._last_t == self._last_t else 0.0  # NaN-safe first
-        self._last_t = t
         c = self.config
         alpha = 1.0 - math.exp(-dt / c.force_tau_s) if dt > 0 else 1.0
         u = self._push_dir
@@ -132,6 +167,8 @@ class OnlineEstimator:
             f_t = math.cos(theta) * fz + math.sin(theta) * f_push
             tau -= c.friction_arm * f_t
         self.force += alpha * (f_push - self.force)
+        beta = 1.0 - math.exp(-dt / c.tipping_tau_s) if dt > 0 else 1.0
+        self._slow_force += beta * (f_push - self._slow_force)
         self.torque += alpha * (tau - self.torque)
         if tag_visible and theta == theta:
             self.theta = theta
@@ -141,9 +178,11 @@ class OnlineEstimator:
             self.f_max = self.force
         if not self.contact:
             return
-        self.f_max = max(self.f_max, self.force) if not self.tipping else self.f_max
-        if not self.tipping and self.force < (1.0 - c.min_drop) * self.f_max:
-            self.tipping = True
+        if not self.tipping:
+            self.f_max = max(self.f_max, self.force)
+            self._slow_max = max(self._slow_max, self._slow_force)
+            if self._slow_force < self._slow_max - self._tipping_drop(beta):
+                self.tipping = True
         if self.tipping and not self.retract and tag_visible and theta == theta:
             cs, sn = math.cos(theta), math.sin(theta)
             ne = self._ne
@@ -163,6 +202,29 @@ class OnlineEstimator:
                 self.retract, self.retract_time = True, t
         else:
             self._below_since = math.nan
+
+    def _track_accel(self, dt: float, px: float, py: float, pz: float) -> None:
+        """Differences of the positions (dt s apart), each through a first-order low-pass:
+        a few scalar operations a sample, where a scipy filter call per sample would cost
+        more than the whole update."""
+        p = (px, py, pz)
+        last, self._p_last = self._p_last, p
+        if last is None or not dt > 0.0:
+            return
+        k = 1.0 - math.exp(-dt / self.config.accel_tau_s)
+        for i in range(3):
+            v = self._vel[i] + k * ((p[i] - last[i]) / dt - self._vel[i])
+            self.accel[i] += k * ((v - self._vel[i]) / dt - self.accel[i])
+            self._vel[i] = v
+
+    def _tipping_drop(self, beta: float) -> float:
+        """How far below its peak the slow force must fall to call tipping (N): the larger
+        of min_drop of the peak and drop_sds SDs of the slow force's noise (white noise of
+        SD s through a first-order low-pass of gain beta has SD s sqrt(beta / (2 - beta)))."""
+        c = self.config
+        n = self._bias_n
+        sd = math.sqrt(self._noise_m2 / (n - 1)) if n > 1 else 0.0
+        return max(c.min_drop * self._slow_max, c.drop_sds * sd * math.sqrt(beta / (2.0 - beta)))
 
     # -- derived quantities ---------------------------------------------------------------
     @property
