@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from tipdrake.control.cycle_budget import (
+    can_stay_slow,
     constant_cycle,
+    deadline,
     retract_time,
-    top_band,
     travel_time,
 )
 from tipdrake.control.mpc_speed import ForceModel, SpeedLimits
@@ -35,13 +36,14 @@ def _step(logic: PushLogic, st: PushState, t: float, theta: float, retract: bool
     )
 
 
-def _rollout(lever: float, theta0: float, s_contact: float, band: float) -> float:
-    """Duration of the push logic's retract from rest at theta0 with a given slow top, on
-    rigid contact kinematics (the tilt falls by 1/lever per m of retract)."""
+def _rollout(lever: float, theta0: float, s_contact: float, band: float, end: float) -> float:
+    """Duration of the push logic's retract from rest at theta0 with a slow top of at most
+    `band` and a deadline `end` s after the trigger, on rigid contact kinematics (the tilt
+    falls by 1/lever per m of retract)."""
     logic = PushLogic(PushConfig(limits=LIMITS), 1.0 / lever)
     s0 = s_contact + theta0 * lever
     st = PushState(phase=Phase.RETRACT, s=s0, s_contact=s_contact, t_contact=0.0)
-    st.top_tilt = theta0 - band if band > 0.0 else math.inf
+    st.top_tilt, st.deadline = theta0 - band, end
     t = 0.0
     while st.phase == Phase.RETRACT and t < 60.0:
         _step(logic, st, t, max(0.0, theta0 - (s0 - st.s) / lever))
@@ -66,27 +68,35 @@ def test_retract_prediction_matches_the_push_logic(lever, tilt_deg, band_deg):
     predicted = retract_time(
         LIMITS, theta0, s_contact + theta0 * lever, s_contact - FREE_MARGIN, 1.0 / lever, band
     )
-    assert predicted == pytest.approx(_rollout(lever, theta0, s_contact, band), abs=0.03)
+    rollout = _rollout(lever, theta0, s_contact, band, math.inf)
+    assert predicted == pytest.approx(rollout, abs=0.03)
+    # Mid-retract, at speed: the prediction from there.
+    s_mid = s_contact + (theta0 - math.radians(1.5)) * lever
+    args = (LIMITS, theta0 - math.radians(1.5), s_mid, s_contact - FREE_MARGIN, 1.0 / lever)
+    assert retract_time(*args, v_start=0.005) < retract_time(*args)
 
 
 def test_the_slow_top_spends_the_budget_and_no_more():
+    """Checked every period: with time to spare the widest slow top; with none, none; in
+    between, slow until the rest of the retract just fits, which ends it at the deadline."""
     lever, theta, s_contact = 0.28, math.radians(6.3), 0.01
     s, g = s_contact + theta * lever, 1.0 / lever
-    args = (LIMITS, theta, s, s_contact, s_contact - FREE_MARGIN, g)
-    budget = LIMITS.cycle_budget * constant_cycle(s, s_contact, 0.005)
     default = retract_time(LIMITS, theta, s, s_contact - FREE_MARGIN, g)
-    # Plenty of time left: the widest slow top.
-    assert top_band(*args, elapsed=0.0, speed=0.005) == pytest.approx(LIMITS.top_band)
-    # None left: no slow top.
-    assert top_band(*args, elapsed=budget - default + 0.01, speed=0.005) == 0.0
-    # Some left: the band whose predicted cost fills it.
-    left = 0.2
-    band = top_band(*args, elapsed=budget - default - left, speed=0.005)
-    assert 0.0 < band < LIMITS.top_band
-    with_band = retract_time(LIMITS, theta, s, s_contact - FREE_MARGIN, g, band)
-    assert with_band - default == pytest.approx(left, abs=1e-6)
+    widest = retract_time(LIMITS, theta, s, s_contact - FREE_MARGIN, g, LIMITS.top_band)
+    assert _rollout(lever, theta, s_contact, LIMITS.top_band, math.inf) == pytest.approx(
+        widest, abs=0.03
+    )
+    assert _rollout(lever, theta, s_contact, LIMITS.top_band, default - 0.05) == pytest.approx(
+        default, abs=0.03
+    )
+    end = 0.5 * (default + widest)
+    assert _rollout(lever, theta, s_contact, LIMITS.top_band, end) == pytest.approx(end, abs=0.03)
+    # The deadline: cycle_budget of the constant speed's cycle after contact.
+    budget = deadline(LIMITS, s, s_contact, 1.0, 0.005)
+    assert budget == pytest.approx(1.0 + LIMITS.cycle_budget * constant_cycle(s, s_contact, 0.005))
     # Unusable inputs: no slow top, no exception.
-    assert top_band(*args, elapsed=math.nan, speed=0.005) == 0.0
+    assert deadline(LIMITS, s, s_contact, math.nan, 0.005) == -math.inf
+    assert not can_stay_slow(LIMITS, theta, s, s_contact, g, 0.0, math.nan, DT)
 
 
 def test_the_trigger_starts_a_slow_top_then_the_retract_speeds_up():
@@ -104,6 +114,7 @@ def test_the_trigger_starts_a_slow_top_then_the_retract_speeds_up():
         rows.append((theta, st.v))
         t += DT
     assert st.top_tilt == pytest.approx(theta0 - LIMITS.top_band, abs=math.radians(0.15))
+    assert math.isfinite(st.deadline)
     st_top = st.top_tilt
     theta, v = np.array(rows).T
     in_top = theta > st_top + math.radians(0.05)
@@ -114,4 +125,4 @@ def test_the_trigger_starts_a_slow_top_then_the_retract_speeds_up():
     constant = PushLogic(PushConfig(controller="constant", limits=LIMITS), 1.0 / lever)
     st = PushState(phase=Phase.PUSH, s=s0, v=0.005, s_contact=s_contact, t_contact=0.0)
     _step(constant, st, 2.0, theta0)
-    assert st.phase == Phase.RETRACT and st.top_tilt == math.inf
+    assert st.phase == Phase.RETRACT and st.deadline == -math.inf

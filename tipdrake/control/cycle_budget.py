@@ -2,14 +2,18 @@
 
 The MPC has to finish its cycle in at most half the time of the paper's constant-speed push
 (issue 4); on the short tilt ranges (eta 0.65) it has about half the samples, and the ends
-of the range carry the information. So at the trigger it predicts both cycles from the
-push's own travel and spends what is left of `SpeedLimits.cycle_budget` on a slow top to
-its retract (at v_cautious, at most `SpeedLimits.top_band` of tilt), the retract's other end
-being slow already.
+of the range carry the information. So at the trigger it sets a deadline,
+`SpeedLimits.cycle_budget` of the constant speed's cycle predicted from the push's own
+travel, and its retract stays slow at the top (at v_cautious, for at most
+`SpeedLimits.top_band` of tilt; the retract's other end is slow already) for as long as
+the rest of the retract, at its default speeds, still ends by the deadline.
 
-Predictions are closed-form (trapezoidal speed profiles at the retract's speed caps and
-acceleration bounds) rather than a rollout of the push logic: the trigger is the one
-instant where the controller must answer at once.
+That check runs every control period on where the fingertip is, so what the prediction
+leaves out (the slow reversal unloads the contact before the tilt follows) is paid for as
+it happens. Deciding the whole slow top at the trigger instead had to keep 0.04 of the
+cycle in reserve for it (real ratios reached 0.49 with a budget of 0.48). The prediction
+is closed-form (trapezoidal speed profiles at the retract's speed caps and acceleration
+bounds), a few microseconds, rather than a rollout of the push logic.
 """
 
 from __future__ import annotations
@@ -17,8 +21,6 @@ from __future__ import annotations
 import math
 
 from tipdrake.control.mpc_speed import SpeedLimits
-
-_BISECTIONS = 30
 
 
 def travel_time(
@@ -48,11 +50,13 @@ def retract_time(
     s_free: float,
     dtheta_dx: float,
     top_band: float = 0.0,
+    v_start: float = 0.0,
 ) -> float:
-    """Predicted duration (s) of the MPC's retract from rest at tilt theta (rad) and travel s
-    (m) back to the start (s = 0), with a slow top of `top_band` rad. s_free: the travel
-    behind which the fingertip is out of contact. The tilt follows theta - dtheta_dx (s -
-    s_now), the contact kinematics at rest (no compliance)."""
+    """Predicted duration (s) of the MPC's retract from tilt theta (rad) and travel s (m),
+    retracting at v_start (m/s, a magnitude; 0 at the trigger), back to the start (s = 0),
+    with a slow top of `top_band` rad. s_free: the travel behind which the fingertip is out
+    of contact. The tilt follows theta - dtheta_dx (s - s_now), the contact kinematics at
+    rest (no compliance)."""
     g = dtheta_dx
     v_cap = limits.speed_cap(g)
     v_slow = min(limits.v_cautious, v_cap)
@@ -61,8 +65,8 @@ def retract_time(
     low = max(min(theta, limits.settle_tilt) - limits.fit_tilt, 0.0) / g
     s_fit = s - max(theta - limits.fit_tilt, 0.0) / g
     exit_ = max(s_fit - s_free, 0.0)
-    t = travel_time(band / g, 0.0, v_slow, limits.a_max)
-    t += travel_time(fast, v_slow if band > 0.0 else 0.0, v_cap, limits.a_max, v_end=v_slow)
+    t = travel_time(band / g, v_start, v_slow, limits.a_max)
+    t += travel_time(fast, v_slow if band > 0.0 else v_start, v_cap, limits.a_max, v_end=v_slow)
     t += low / v_slow
     t += travel_time(exit_, v_slow, v_cap, limits.a_exit)
     v_out = min(v_cap, math.sqrt(v_slow**2 + 2.0 * limits.a_exit * exit_))
@@ -76,34 +80,30 @@ def constant_cycle(s: float, s_contact: float, speed: float) -> float:
     return (2.0 * s - s_contact) / speed
 
 
-def top_band(
+def deadline(limits: SpeedLimits, s: float, s_contact: float, t_contact: float, speed: float):
+    """At the trigger (travel s, contact at s_contact and t_contact): the time by which the
+    MPC's cycle should end, cycle_budget of the constant-speed (`speed`) one's. -inf (no
+    slow top) when an input is unusable."""
+    values = (s, s_contact, t_contact, speed)
+    if not all(math.isfinite(x) for x in values) or speed <= 0.0:
+        return -math.inf
+    return t_contact + limits.cycle_budget * constant_cycle(s, s_contact, speed)
+
+
+def can_stay_slow(
     limits: SpeedLimits,
     theta: float,
     s: float,
-    s_contact: float,
     s_free: float,
     dtheta_dx: float,
-    elapsed: float,
-    speed: float,
-) -> float:
-    """Width (rad) of the retract's slow top that the budget affords, at the trigger: tilt
-    theta, travel s, `elapsed` s since contact; `speed` is the constant-speed baseline's.
-    0 when the default retract alone already fills the budget (or an input is unusable)."""
-    values = (theta, s, s_contact, s_free, dtheta_dx, elapsed, speed)
-    if not all(math.isfinite(x) for x in values) or dtheta_dx <= 0.0 or speed <= 0.0:
-        return 0.0
-    budget = limits.cycle_budget * constant_cycle(s, s_contact, speed) - elapsed
-
-    def cost(band: float) -> float:
-        return retract_time(limits, theta, s, s_free, dtheta_dx, band)
-
-    widest = min(limits.top_band, max(theta - limits.settle_tilt, 0.0))
-    if cost(0.0) >= budget or widest <= 0.0:
-        return 0.0
-    if cost(widest) <= budget:
-        return widest
-    lo, hi = 0.0, widest  # cost grows with the band: bisect for the widest that fits
-    for _ in range(_BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if cost(mid) <= budget else (lo, mid)
-    return lo
+    v: float,
+    time_left: float,
+    period: float,
+) -> bool:
+    """Whether the retract (at tilt theta, travel s, speed v) may stay slow for one more
+    control period and still end within time_left (s) at its default speeds from then on."""
+    values = (theta, s, s_free, dtheta_dx, v, period)
+    if not all(math.isfinite(x) for x in values) or dtheta_dx <= 0.0 or math.isnan(time_left):
+        return False
+    rest = retract_time(limits, theta, s, s_free, dtheta_dx, v_start=abs(v))
+    return period + rest <= time_left

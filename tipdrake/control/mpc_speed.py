@@ -55,9 +55,9 @@ now within 0.09 of it, on either side. Once the fingertip is behind the point wh
 first touched the face it is out of contact, and returns at v_free (and a_free); below the
 fit cut it speeds up at a_exit. Those pay for the slow end and the faster crawl-in. What
 is left of the cycle budget (`cycle_budget` of the constant speed's cycle, predicted at the
-trigger: tipdrake.control.cycle_budget) buys a slow start of the retract too, at most
-`top_band` of tilt at v_cautious: the slope (z_c) information lies at the top of the range
-as the mass's lies at its low end. The cycle is 0.37-0.47 of the constant speed's.
+trigger; checked every period: tipdrake.control.cycle_budget) buys a slow start of the
+retract too, at most `top_band` of tilt at v_cautious: the slope (z_c) information lies at
+the top of the range as the mass's lies at its low end.
 """
 
 from __future__ import annotations
@@ -108,11 +108,12 @@ class SpeedLimits:
     v_free: float = 0.1  # m/s, the return out of contact (behind the touch point)
     a_free: float = 1.0  # m/s^2, ditto
     # The retract's slow top (tipdrake.control.cycle_budget): at most top_band of tilt at
-    # v_cautious, as much as keeps the predicted cycle within cycle_budget of the predicted
-    # constant-speed one. Measured, 0.48 gave real ratios up to 0.49 (the slow reversal's
-    # unloading of the contact costs more than the rigid prediction), so there is margin.
+    # v_cautious, for as long as the rest of the retract still ends within cycle_budget of
+    # the constant speed's cycle. That cycle is predicted from the push's travel and errs
+    # low by 1-4 % (it leaves out the constant push's own overshoot), so the real ratios
+    # come out below the budget: 0.46-0.47 with 0.49 on the eta 0.65 pairs.
     top_band: float = math.radians(1.0)
-    cycle_budget: float = 0.46
+    cycle_budget: float = 0.49
 
     def __post_init__(self) -> None:
         bad = [f"{k}={v}" for k, v in vars(self).items() if not (math.isfinite(v) and v > 0)]

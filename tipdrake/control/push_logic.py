@@ -16,7 +16,7 @@ import enum
 import math
 from dataclasses import dataclass
 
-from tipdrake.control.cycle_budget import top_band
+from tipdrake.control.cycle_budget import can_stay_slow, deadline
 from tipdrake.control.mpc_speed import (
     ForceModel,
     SpeedLimits,
@@ -69,8 +69,11 @@ class PushState:
     settle: int = 0
     theta_lp: float = math.nan
     # The retract's slow top (tipdrake.control.cycle_budget), set at the trigger: slow while
-    # the low-passed tilt is above top_tilt.
+    # the low-passed tilt is above top_tilt and the rest of the retract still ends by
+    # `deadline`; latched off (`top_over`) the first period either fails.
     top_tilt: float = math.inf
+    deadline: float = -math.inf
+    top_over: bool = False
     reason: str = ""
 
     def __deepcopy__(self, memo) -> PushState:
@@ -136,7 +139,8 @@ class PushLogic:
             elif retract:
                 self._enter(st, Phase.RETRACT, t)
                 if self.scheduler is not None:
-                    st.top_tilt = self._top_tilt(st, t)
+                    st.top_tilt = self._tilt_now(st) - self.limits.top_band
+                    st.deadline = deadline(self.limits, st.s, st.s_contact, st.t_contact, c.speed)
             elif st.s - st.s_contact > c.max_push:
                 self._enter(st, Phase.ABORT_RETRACT, t, "pushed the travel limit without trigger")
             else:
@@ -146,7 +150,7 @@ class PushLogic:
                 st.s, st.v, st.t_home = 0.0, 0.0, t
                 self._enter(st, Phase.HOLD, t)
             else:
-                st.v = self._retract_speed(st, dt)
+                st.v = self._retract_speed(st, t, dt)
         if st.phase == Phase.HOLD:
             st.v = 0.0
         st.s = st.s + st.v * dt
@@ -180,22 +184,7 @@ class PushLogic:
         """The low-passed tilt with its lag behind a ramp added back from the speed."""
         return st.theta_lp + TILT_LP_S * st.v * self.dtheta_dx
 
-    def _top_tilt(self, st: PushState, t: float) -> float:
-        """At the trigger: the tilt down to which the retract may stay slow (inf: not)."""
-        theta = self._tilt_now(st)
-        band = top_band(
-            self.limits,
-            theta,
-            st.s,
-            st.s_contact,
-            st.s_contact - FREE_MARGIN,
-            self.dtheta_dx,
-            t - st.t_contact,
-            self.config.speed,
-        )
-        return theta - band if band > 0.0 else math.inf
-
-    def _retract_speed(self, st: PushState, dt: float) -> float:
+    def _retract_speed(self, st: PushState, t: float, dt: float) -> float:
         c = self.config
         lim = self.limits
         a_stop = lim.a_max
@@ -209,7 +198,18 @@ class PushLogic:
         else:
             # The low-pass lags a ramp by its time constant: add it back from the speed.
             theta = self._tilt_now(st)
-            top = st.settle == 0 and theta > st.top_tilt
+            top = not st.top_over and st.settle == 0 and theta > st.top_tilt
+            top = top and can_stay_slow(
+                lim,
+                theta,
+                st.s,
+                st.s_contact - FREE_MARGIN,
+                self.dtheta_dx,
+                st.v,
+                st.deadline - t,
+                dt,
+            )
+            st.top_over = not top
             if st.settle == 0 and theta < settle_start_tilt(lim, st.v, self.dtheta_dx):
                 st.settle = 1
             if st.settle == 1 and theta < lim.fit_tilt:
