@@ -45,7 +45,8 @@ class OnlineConfig:
     # from its positions. With the log's tool_mass, the tool's inertial force m_tool a is
     # removed from what the trigger and the model see, as the offline fit removes it: the
     # F/T reads it too, and the MPC braking at 0.05 m/s^2 into the trigger with the 0.32 kg
-    # tool lowered the reading by 16 mN, which fired the heart's trigger 0.4 deg early.
+    # tool lowered the reading by 16 mN. The noiseless heart's tilt range at eta 0.65 ended
+    # at 9.63 deg without the correction and at 9.84 with it (the constant speed's: 9.83).
     accel_tau_s: float = 0.015
     # m, the known lever of finger friction about the logged point (a ball fingertip's
     # radius). The online model is fitted on the push alone, where friction cannot be told
