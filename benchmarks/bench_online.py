@@ -4,16 +4,23 @@ and the LeafSystem's periodic update inside a Drake diagram (port evaluation inc
     python benchmarks/bench_online.py
 """
 
+import dataclasses
 import time
 
 import numpy as np
 
 from tipdrake.estimation.online import OnlineConfig, OnlineEstimator
+from tipdrake.station import GetToolMass
 from tipdrake.synthetic import SyntheticConfig, SyntheticObject, make_trial
 
 
 def main() -> None:
     trial = make_trial(SyntheticObject(name="box"), SyntheticConfig(eta=0.1), seed=0)
+    # With the simulated tool's mass, as `tipdrake simulate` logs it: the update then also
+    # removes the tool's inertial force.
+    trial = dataclasses.replace(
+        trial, meta=dataclasses.replace(trial.meta, tool_mass=GetToolMass())
+    )
     geometry = trial.meta.geometry()
     fresh = trial.fresh
     theta = np.where(fresh, trial.theta, 0.0)
@@ -26,7 +33,8 @@ def main() -> None:
         best.append((time.perf_counter() - t0) / len(trial) * 1e6)
     print(
         f"OnlineEstimator.add_sample: {min(best):.1f} us per sample "
-        f"({len(trial)} samples; retract triggered at t = {est.retract_time:.2f} s)"
+        f"({len(trial)} samples, tool mass {trial.meta.tool_mass:.2f} kg; retract triggered"
+        f" at t = {est.retract_time:.2f} s)"
     )
     t0 = time.perf_counter()
     fit = est.full_fit()
