@@ -80,7 +80,9 @@ def constant_cycle(s: float, s_contact: float, speed: float) -> float:
     return (2.0 * s - s_contact) / speed
 
 
-def deadline(limits: SpeedLimits, s: float, s_contact: float, t_contact: float, speed: float):
+def deadline(
+    limits: SpeedLimits, s: float, s_contact: float, t_contact: float, speed: float
+) -> float:
     """At the trigger (travel s, contact at s_contact and t_contact): the time by which the
     MPC's cycle should end, cycle_budget of the constant-speed (`speed`) one's. -inf (no
     slow top) when an input is unusable."""
@@ -101,7 +103,10 @@ def can_stay_slow(
     period: float,
 ) -> bool:
     """Whether the retract (at tilt theta, travel s, speed v) may stay slow for one more
-    control period and still end within time_left (s) at its default speeds from then on."""
+    control period and still end within time_left (s) at its default speeds from then on.
+    The prediction takes |v| as the retract's speed: just after the trigger the finger
+    still moves forward, so it is optimistic by the reversal (0.2 s at most), which the
+    next periods' checks, made as the reversal happens, correct."""
     values = (theta, s, s_free, dtheta_dx, v, period)
     if not all(math.isfinite(x) for x in values) or dtheta_dx <= 0.0 or math.isnan(time_left):
         return False
