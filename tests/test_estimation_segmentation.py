@@ -64,3 +64,18 @@ def test_a_force_blip_while_the_finger_is_behind_the_touch_point_is_not_contact(
     force[blip, 0] += 0.05
     seg = segment(t, force, p, np.array([1.0, 0.0, 0.0]))
     assert abs(p[seg.contact[0], 0] - TOUCH) < 0.002
+
+
+def test_a_force_spike_during_the_approach_is_not_contact():
+    """A 0.5 N, 0.2 s spike (a cable bump) while the finger approaches, 0.5 s before it
+    touches (within the 1 s bridge) or 1.5 s before (beyond it, while the finger moves
+    ahead of the spike): the finger comes from behind, so the spike does not start the
+    contact, and the baseline comes from the samples before the real touch-down."""
+    for lead_s in (0.5, 1.5):
+        t, force, p, _ = _trial(0.5)
+        s = p[:, 0]
+        t_touch = t[np.argmax(s > TOUCH)]
+        spike = (t > t_touch - lead_s - 0.2) & (t < t_touch - lead_s)
+        force[spike, 0] += 0.5
+        seg = segment(t, force, p, np.array([1.0, 0.0, 0.0]))
+        assert abs(s[seg.contact[0]] - TOUCH) < 0.002, lead_s

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
+from scipy.ndimage import binary_dilation, uniform_filter1d
 from scipy.signal import savgol_filter
 
 _MAD_TO_SD = 1.4826
@@ -72,21 +72,29 @@ def contact_mask(
     return excess > threshold
 
 
-def _longest_run(mask: np.ndarray, bridge: int, s: np.ndarray) -> tuple[int, int] | None:
-    """[start, stop) of the longest run of True, bridging gaps of up to `bridge` samples
-    and any gap the fingertip (travel s along the push) spends ahead of where the run
-    before it began: there it is still pressing the leaning object, so a
-    force under the noise floor (a light object near F_safe, pushed slowly) is not the end
-    of contact."""
+def _longest_run(mask: np.ndarray, bridge: int, s: np.ndarray, blip: int) -> tuple[int, int] | None:
+    """[start, stop) of the longest contact in `mask` (True: force above the noise floor).
+
+    Runs of True join across a gap of up to `bridge` samples, and across any gap the
+    fingertip (travel s along the push) spends ahead of where the contact began: there it
+    still presses the leaning object, so a force under the noise floor (a light object
+    near F_safe, pushed slowly) is not the end of contact. Except after a blip (a contact
+    so far shorter than `blip` samples) that the fingertip then moved on from, still
+    advancing when the force came back: a force spike during the approach (a cable bump)
+    is not a touch-down, however close to the real one.
+    """
     idx = np.flatnonzero(mask)
     if len(idx) == 0:
         return None
-    breaks = np.flatnonzero(np.diff(idx) > bridge + 1)
+    breaks = np.flatnonzero(np.diff(idx) > 1)
     starts = np.concatenate([[idx[0]], idx[breaks + 1]])
     stops = np.concatenate([idx[breaks], [idx[-1]]]) + 1
     keep = [0]  # runs that start a new contact; the others continue the one before
     for j in range(1, len(starts)):
-        if np.min(s[stops[j - 1] : starts[j]]) <= s[starts[keep[-1]]]:
+        first, gap = starts[keep[-1]], s[stops[j - 1] : starts[j]]
+        joined = starts[j] - stops[j - 1] <= bridge or np.min(gap) > s[first]
+        approached = stops[j - 1] - first < blip and s[starts[j]] >= np.max(gap)
+        if approached or not joined:
             keep.append(j)
     ends = [*(np.array(keep[1:]) - 1), len(starts) - 1]
     starts, stops = starts[keep], stops[ends]
@@ -118,12 +126,16 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
     noise = force_noise_sd(force)
     travel = p @ push_dir
     first = contact_mask(t, force, noise_sd=noise)
-    run = _longest_run(first, bridge, travel)
+    blip = _smoothing_window(t, 0.5)
+    run = _longest_run(first, bridge, travel, blip)
     if run is None:
         raise ValueError("no contact found: the force never rises above the noise floor")
     margin = _smoothing_window(t, 0.1)
     free = np.ones(n, bool)
     free[max(0, run[0] - margin) : min(n, run[1] + margin)] = False
+    # Nor any other force above the noise floor (a spike that is not contact): the
+    # baseline is the bias and drift alone.
+    free &= ~binary_dilation(first, iterations=margin)
     min_free = _smoothing_window(t, 0.2)
     steady = _steady(t, p, min_free)
     if (free & steady).sum() >= min_free:
@@ -133,7 +145,7 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
     baseline, se, source = _fit_baseline(t, force, before, after, min_free)
     corrected = force - baseline
     again = contact_mask(t, corrected, baseline=np.zeros(3), noise_sd=noise)
-    contact = _longest_run(again, bridge, travel) or run
+    contact = _longest_run(again, bridge, travel, blip) or run
 
     s = (p - p[contact[0]]) @ push_dir
     s_smooth = uniform_filter1d(s, w, mode="nearest")
