@@ -110,8 +110,8 @@ class OnlineEstimator:
         self._bias_sum = [0.0, 0.0, 0.0]
         self._bias_n = 0
         self.bias = (0.0, 0.0, 0.0)
-        # Welford sums of the raw push-direction force out of contact: its noise SD.
-        self._noise_mean = 0.0
+        # Welford's sum of squares of the push-direction force out of contact (its mean is
+        # the bias's push component): the noise SD.
         self._noise_m2 = 0.0
         # The fingertip's filtered velocity and acceleration in W, for the tool's inertia.
         self._tool_mass = float(meta.tool_mass or 0.0)
@@ -144,16 +144,15 @@ class OnlineEstimator:
             m, a = self._tool_mass, self.accel
             fx, fy, fz = fx - m * a[0], fy - m * a[1], fz - m * a[2]
         if not self.contact and not self.retract:
-            b = self._bias_sum
+            b, u = self._bias_sum, self._push_dir
+            before = self.bias[0] * u[0] + self.bias[1] * u[1] + self.bias[2] * u[2]
             b[0], b[1], b[2] = b[0] + fx, b[1] + fy, b[2] + fz
             self._bias_n += 1
             n = self._bias_n
             self.bias = (b[0] / n, b[1] / n, b[2] / n)
-            u = self._push_dir
             raw = fx * u[0] + fy * u[1] + fz * u[2]
-            delta = raw - self._noise_mean
-            self._noise_mean += delta / n
-            self._noise_m2 += delta * (raw - self._noise_mean)
+            after = self.bias[0] * u[0] + self.bias[1] * u[1] + self.bias[2] * u[2]
+            self._noise_m2 += (raw - before) * (raw - after)
         fx, fy, fz = fx - self.bias[0], fy - self.bias[1], fz - self.bias[2]
         c = self.config
         alpha = 1.0 - math.exp(-dt / c.force_tau_s) if dt > 0 else 1.0

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import binary_dilation, uniform_filter1d
+from scipy.ndimage import maximum_filter1d, uniform_filter1d
 from scipy.signal import savgol_filter
 
 _MAD_TO_SD = 1.4826
@@ -135,7 +135,7 @@ def segment(t: np.ndarray, force: np.ndarray, p: np.ndarray, push_dir: np.ndarra
     free[max(0, run[0] - margin) : min(n, run[1] + margin)] = False
     # Nor any other force above the noise floor (a spike that is not contact): the
     # baseline is the bias and drift alone.
-    free &= ~binary_dilation(first, iterations=margin)
+    free &= ~maximum_filter1d(first, 2 * margin + 1)
     min_free = _smoothing_window(t, 0.2)
     steady = _steady(t, p, min_free)
     if (free & steady).sum() >= min_free:
