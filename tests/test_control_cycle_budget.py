@@ -1,4 +1,5 @@
-"""The MPC's cycle budget: the closed-form retract prediction and the slow top it affords."""
+"""The MPC's cycle budget: the closed-form retract prediction and the dwell at the top it
+affords."""
 
 from __future__ import annotations
 
@@ -8,10 +9,10 @@ import numpy as np
 import pytest
 
 from tipdrake.control.cycle_budget import (
-    can_stay_slow,
     constant_cycle,
     deadline,
     retract_time,
+    top_dwell,
     travel_time,
 )
 from tipdrake.control.mpc_speed import ForceModel, SpeedLimits
@@ -22,33 +23,52 @@ NO_MODEL = ForceModel(1.0, 1.0, 1.0, False)
 DT = 0.004  # s, the diffik period the closed loop steps the logic at
 
 
-def _step(logic: PushLogic, st: PushState, t: float, theta: float, retract: bool = True):
+def _step(logic: PushLogic, st: PushState, t: float, theta: float, **flags):
     return logic.step(
         st,
         t,
         DT,
         contact=True,
-        retract=retract,
-        abort=False,
+        retract=flags.get("retract", True),
+        abort=flags.get("abort", False),
         theta=theta,
         model=NO_MODEL,
         f_safe=1.0,
     )
 
 
-def _rollout(lever: float, theta0: float, s_contact: float, band: float, end: float) -> float:
-    """Duration of the push logic's retract from rest at theta0 with a slow top of at most
-    `band` and a deadline `end` s after the trigger, on rigid contact kinematics (the tilt
-    falls by 1/lever per m of retract)."""
+def _rollout(lever: float, theta0: float, s_contact: float, end: float) -> float:
+    """Duration of the push logic's retract from rest at theta0 with a deadline `end` s
+    after the trigger, on rigid contact kinematics (the tilt falls by 1/lever per m of
+    retract)."""
     logic = PushLogic(PushConfig(limits=LIMITS), 1.0 / lever)
     s0 = s_contact + theta0 * lever
     st = PushState(phase=Phase.RETRACT, s=s0, s_contact=s_contact, t_contact=0.0)
-    st.top_tilt, st.deadline = theta0 - band, end
+    st.deadline = end
     t = 0.0
     while st.phase == Phase.RETRACT and t < 60.0:
         _step(logic, st, t, max(0.0, theta0 - (s0 - st.s) / lever))
         t += DT
     return t
+
+
+def _push_then_retract(logic: PushLogic, lever: float, theta0: float, abort_after: float = 0):
+    """From a push at v_min triggered at theta0 to the end of the retract: (theta, v) rows
+    and the final state; `abort_after` s after the push reversed, a safety abort."""
+    s_contact = 0.01
+    s0 = s_contact + theta0 * lever
+    st = PushState(phase=Phase.PUSH, s=s0, v=LIMITS.v_min, s_contact=s_contact, t_contact=0.0)
+    st.theta_lp = theta0
+    t, rows, reversed_at = 2.0, [], math.inf
+    while st.phase in (Phase.PUSH, Phase.RETRACT) and t < 30.0:
+        theta = max(0.0, theta0 - (s0 - st.s) / lever)
+        abort = bool(abort_after) and t >= reversed_at + abort_after
+        _step(logic, st, t, theta, abort=abort)
+        if st.v <= 0.0 and math.isinf(reversed_at):
+            reversed_at = t
+        rows.append((theta, st.v))
+        t += DT
+    return np.array(rows).T, st
 
 
 def test_travel_time_of_trapezoid_and_triangle_profiles():
@@ -62,67 +82,56 @@ def test_travel_time_of_trapezoid_and_triangle_profiles():
 
 
 @pytest.mark.parametrize("lever, tilt_deg", [(0.17, 5.6), (0.28, 6.3), (0.28, 15.7), (0.45, 5.2)])
-@pytest.mark.parametrize("band_deg", [0.0, 0.5, 1.0])
-def test_retract_prediction_matches_the_push_logic(lever, tilt_deg, band_deg):
-    theta0, band, s_contact = math.radians(tilt_deg), math.radians(band_deg), 0.01
+def test_retract_prediction_matches_the_push_logic(lever, tilt_deg):
+    theta0, s_contact = math.radians(tilt_deg), 0.01
     predicted = retract_time(
-        LIMITS, theta0, s_contact + theta0 * lever, s_contact - FREE_MARGIN, 1.0 / lever, band
+        LIMITS, theta0, s_contact + theta0 * lever, s_contact - FREE_MARGIN, 1.0 / lever
     )
-    rollout = _rollout(lever, theta0, s_contact, band, math.inf)
-    assert predicted == pytest.approx(rollout, abs=0.03)
-    # Mid-retract, at speed: the prediction from there.
-    s_mid = s_contact + (theta0 - math.radians(1.5)) * lever
-    args = (LIMITS, theta0 - math.radians(1.5), s_mid, s_contact - FREE_MARGIN, 1.0 / lever)
-    assert retract_time(*args, v_start=0.005) < retract_time(*args)
+    # No deadline (-inf): no dwell, the retract at its default speeds.
+    assert predicted == pytest.approx(_rollout(lever, theta0, s_contact, -math.inf), abs=0.03)
 
 
-def test_the_slow_top_spends_the_budget_and_no_more():
-    """Checked every period: with time to spare the widest slow top; with none, none; in
-    between, slow until the rest of the retract just fits, which ends it at the deadline."""
+def test_the_dwell_spends_the_budget_and_no_more():
+    """With time to spare the longest dwell; with none, none; in between, as long as the
+    rest of the retract still fits, which ends it at the deadline."""
     lever, theta, s_contact = 0.28, math.radians(6.3), 0.01
     s, g = s_contact + theta * lever, 1.0 / lever
     default = retract_time(LIMITS, theta, s, s_contact - FREE_MARGIN, g)
-    widest = retract_time(LIMITS, theta, s, s_contact - FREE_MARGIN, g, LIMITS.top_band)
-    assert _rollout(lever, theta, s_contact, LIMITS.top_band, math.inf) == pytest.approx(
-        widest, abs=0.03
-    )
-    assert _rollout(lever, theta, s_contact, LIMITS.top_band, default - 0.05) == pytest.approx(
-        default, abs=0.03
-    )
-    end = 0.5 * (default + widest)
-    assert _rollout(lever, theta, s_contact, LIMITS.top_band, end) == pytest.approx(end, abs=0.03)
+    longest = default + LIMITS.top_dwell_s
+    assert _rollout(lever, theta, s_contact, math.inf) == pytest.approx(longest, abs=0.03)
+    assert _rollout(lever, theta, s_contact, default - 0.05) == pytest.approx(default, abs=0.03)
+    end = 0.5 * (default + longest)
+    assert _rollout(lever, theta, s_contact, end) == pytest.approx(end, abs=0.03)
     # The deadline: cycle_budget of the constant speed's cycle after contact.
     budget = deadline(LIMITS, s, s_contact, 1.0, 0.005)
     assert budget == pytest.approx(1.0 + LIMITS.cycle_budget * constant_cycle(s, s_contact, 0.005))
-    # Unusable inputs: no slow top, no exception.
+    # Unusable inputs: no dwell, no exception.
     assert deadline(LIMITS, s, s_contact, math.nan, 0.005) == -math.inf
-    assert not can_stay_slow(LIMITS, theta, s, s_contact, g, 0.0, math.nan, DT)
+    assert top_dwell(LIMITS, theta, s, s_contact, g, math.nan) == 0.0
+    assert top_dwell(LIMITS, math.nan, s, s_contact, g, 10.0) == 0.0
 
 
-def test_the_trigger_starts_a_slow_top_then_the_retract_speeds_up():
-    """Triggered early in a long push, the retract runs at v_cautious for top_band of tilt
-    (decided on the low-passed tilt), then at the cap; the constant controller never does."""
-    lever, theta0, s_contact = 0.28, math.radians(8.0), 0.01
-    s0 = s_contact + theta0 * lever
+def test_the_trigger_brings_a_dwell_where_the_push_reversed_then_the_retract_speeds_up():
+    """Triggered early in a long push, the finger brakes, dwells (holds still) for top_dwell_s
+    at the top tilt, then retracts at the cap; the constant controller never dwells."""
+    lever, theta0 = 0.28, math.radians(8.0)
     logic = PushLogic(PushConfig(limits=LIMITS), 1.0 / lever)
-    st = PushState(phase=Phase.PUSH, s=s0, v=LIMITS.v_min, s_contact=s_contact, t_contact=0.0)
-    st.theta_lp = theta0
-    t, rows = 2.0, []
-    while st.phase in (Phase.PUSH, Phase.RETRACT) and t < 30.0:
-        theta = max(0.0, theta0 - (s0 - st.s) / lever)
-        _step(logic, st, t, theta)
-        rows.append((theta, st.v))
-        t += DT
-    assert st.top_tilt == pytest.approx(theta0 - LIMITS.top_band, abs=math.radians(0.15))
+    (theta, v), st = _push_then_retract(logic, lever, theta0)
     assert math.isfinite(st.deadline)
-    st_top = st.top_tilt
-    theta, v = np.array(rows).T
-    in_top = theta > st_top + math.radians(0.05)
-    assert in_top.sum() > 10 and np.all(-v[in_top] <= LIMITS.v_cautious + 1e-9)
-    middle = (theta < st_top - math.radians(1.0)) & (theta > LIMITS.settle_tilt)
+    held = (v == 0.0) & (theta > 0.0)  # (not the stop at the start point)
+    assert held.sum() * DT == pytest.approx(LIMITS.top_dwell_s, abs=2 * DT)
+    assert theta[held].min() >= theta.max() - 1e-4  # at the top tilt itself
+    middle = (theta < theta.max() - math.radians(1.0)) & (theta > LIMITS.settle_tilt)
     assert (-v[middle]).max() == pytest.approx(LIMITS.speed_cap(1.0 / lever))
 
     constant = PushLogic(PushConfig(controller="constant", limits=LIMITS), 1.0 / lever)
-    st = PushState(phase=Phase.PUSH, s=s0, v=0.005, s_contact=s_contact, t_contact=0.0)
-    _step(constant, st, 2.0, theta0)
-    assert st.phase == Phase.RETRACT and st.deadline == -math.inf
+    (theta, v), st = _push_then_retract(constant, lever, theta0)
+    assert st.deadline == -math.inf and np.count_nonzero((v == 0.0) & (theta > 0.0)) <= 1
+
+
+def test_a_safety_abort_ends_the_dwell_at_once():
+    lever, theta0 = 0.28, math.radians(8.0)
+    logic = PushLogic(PushConfig(limits=LIMITS), 1.0 / lever)
+    (theta, v), st = _push_then_retract(logic, lever, theta0, abort_after=0.1)
+    held = np.count_nonzero((v == 0.0) & (theta > 0.0)) * DT
+    assert 0.1 - 2 * DT <= held <= 0.1 + 2 * DT

@@ -1,18 +1,25 @@
-"""The MPC's cycle budget: how much slow retract it can afford at the top of the tilt (pure).
+"""The MPC's cycle budget: how long its retract can afford to dwell at the top of the tilt (pure).
 
 The MPC has to finish its cycle in at most half the time of the paper's constant-speed push
 (issue 4); on the short tilt ranges (eta 0.65) it has about half the samples, and the ends
 of the range carry the information. So at the trigger it sets a deadline,
 `SpeedLimits.cycle_budget` of the constant speed's cycle predicted from the push's own
-travel, and its retract stays slow at the top (at v_cautious, for at most
-`SpeedLimits.top_band` of tilt; the retract's other end is slow already) for as long as
-the rest of the retract, at its default speeds, still ends by the deadline.
+travel. Where its push has reversed, the finger dwells, holding still (the object rests on
+it at the top tilt), for at most `SpeedLimits.top_dwell_s`, as long as the rest of the
+retract, at its default speeds, still ends by the deadline. The retract's other end is
+slow already.
 
-That check runs every control period on where the fingertip is, so what the prediction
-leaves out (the slow reversal unloads the contact before the tilt follows) is paid for as
-it happens. Deciding the whole slow top at the trigger instead had to keep 0.04 of the
-cycle in reserve for it (real ratios reached 0.49 with a budget of 0.48). The prediction
-is closed-form (trapezoidal speed profiles at the retract's speed caps and acceleration
+A dwell puts its samples at the top tilt itself. The slow band it replaced (the retract's
+first degree at v_cautious, checked every period against the same deadline) spread them
+below it, and its braking and speeding up cost time besides. Measured on the noiseless
+bench logs (benchmarks/bench_closed_loop.py, 1000 replayed-noise draws per pair): accuracy
+equal or better on 11 of 12 pairs (0.002 points worse on the flashlight at eta 0.1), the
+heart at eta 0.65 from +0.06 to +0.04 points behind the constant speed, and cycles up to
+1.0 s shorter (none longer by more than 0.01 s).
+
+The dwell is decided once, on where the fingertip is when it reverses, so what the
+prediction leaves out of the braking before it is paid for already. The prediction is
+closed-form (trapezoidal speed profiles at the retract's speed caps and acceleration
 bounds), a few microseconds, rather than a rollout of the push logic.
 """
 
@@ -44,29 +51,20 @@ def travel_time(
 
 
 def retract_time(
-    limits: SpeedLimits,
-    theta: float,
-    s: float,
-    s_free: float,
-    dtheta_dx: float,
-    top_band: float = 0.0,
-    v_start: float = 0.0,
+    limits: SpeedLimits, theta: float, s: float, s_free: float, dtheta_dx: float
 ) -> float:
-    """Predicted duration (s) of the MPC's retract from tilt theta (rad) and travel s (m),
-    retracting at v_start (m/s, a magnitude; 0 at the trigger), back to the start (s = 0),
-    with a slow top of `top_band` rad. s_free: the travel behind which the fingertip is out
-    of contact. The tilt follows theta - dtheta_dx (s - s_now), the contact kinematics at
-    rest (no compliance)."""
+    """Predicted duration (s) of the MPC's retract from rest at tilt theta (rad) and travel s
+    (m), back to the start (s = 0). s_free: the travel behind which the fingertip is out of
+    contact. The tilt follows theta - dtheta_dx (s - s_now), the contact kinematics at rest
+    (no compliance)."""
     g = dtheta_dx
     v_cap = limits.speed_cap(g)
     v_slow = min(limits.v_cautious, v_cap)
-    band = min(max(top_band, 0.0), max(theta - limits.settle_tilt, 0.0))
-    fast = max(theta - band - limits.settle_tilt, 0.0) / g
+    fast = max(theta - limits.settle_tilt, 0.0) / g
     low = max(min(theta, limits.settle_tilt) - limits.fit_tilt, 0.0) / g
     s_fit = s - max(theta - limits.fit_tilt, 0.0) / g
     exit_ = max(s_fit - s_free, 0.0)
-    t = travel_time(band / g, v_start, v_slow, limits.a_max)
-    t += travel_time(fast, v_slow if band > 0.0 else v_start, v_cap, limits.a_max, v_end=v_slow)
+    t = travel_time(fast, 0.0, v_cap, limits.a_max, v_end=v_slow)
     t += low / v_slow
     t += travel_time(exit_, v_slow, v_cap, limits.a_exit)
     v_out = min(v_cap, math.sqrt(v_slow**2 + 2.0 * limits.a_exit * exit_))
@@ -85,30 +83,26 @@ def deadline(
 ) -> float:
     """At the trigger (travel s, contact at s_contact and t_contact): the time by which the
     MPC's cycle should end, cycle_budget of the constant-speed (`speed`) one's. -inf (no
-    slow top) when an input is unusable."""
+    dwell at the top) when an input is unusable."""
     values = (s, s_contact, t_contact, speed)
     if not all(math.isfinite(x) for x in values) or speed <= 0.0:
         return -math.inf
     return t_contact + limits.cycle_budget * constant_cycle(s, s_contact, speed)
 
 
-def can_stay_slow(
+def top_dwell(
     limits: SpeedLimits,
     theta: float,
     s: float,
     s_free: float,
     dtheta_dx: float,
-    v: float,
     time_left: float,
-    period: float,
-) -> bool:
-    """Whether the retract (at tilt theta, travel s, speed v) may stay slow for one more
-    control period and still end within time_left (s) at its default speeds from then on.
-    The prediction takes |v| as the retract's speed: just after the trigger the finger
-    still moves forward, so it is optimistic by the reversal (0.2 s at most), which the
-    next periods' checks, made as the reversal happens, correct."""
-    values = (theta, s, s_free, dtheta_dx, v, period)
+) -> float:
+    """How long (s) the retract may dwell (hold still) where the push reversed (tilt theta,
+    travel s) and still end within time_left (s) at its default speeds: at most
+    limits.top_dwell_s, 0 when it cannot afford any or an input is unusable."""
+    values = (theta, s, s_free, dtheta_dx)
     if not all(math.isfinite(x) for x in values) or dtheta_dx <= 0.0 or math.isnan(time_left):
-        return False
-    rest = retract_time(limits, theta, s, s_free, dtheta_dx, v_start=abs(v))
-    return period + rest <= time_left
+        return 0.0
+    rest = retract_time(limits, theta, s, s_free, dtheta_dx)
+    return min(limits.top_dwell_s, max(0.0, time_left - rest))

@@ -43,7 +43,11 @@ v_min is the paper's 5 mm/s: the push reaches the trigger as the constant-speed 
 does, so it overshoots no further than the baseline and the fit sees the same tilt range.
 Crawling in at 2 mm/s had cut that range by 0.1-0.4 deg, and the slope (z_c) information
 grows with the range squared (measured: the flashlight's z_c SD at eta 0.65 under replayed
-noise fell from 1.66 to 1.53 %, the constant speed's being 1.26 %).
+noise fell from 1.66 to 1.53 %, the constant speed's being 1.26 %). Measured on the
+noiseless bench, the trigger in fact fires while the push still brakes towards v_min, at
+7.7-11 mm/s: the measured crossing comes before the model's (by estimate, the braking
+object's inertia lowers the contact force by a few mN), and the longer stop makes up for it:
+the maximum tilts are within -0.08 to +0.03 deg of the constant speed's.
 
 The retract uses the same quasistatic limits without the F_safe constraint: the retract data
 are fitted too (`retract_speed`). It ends as the push began, slowly: the ends of the tilt
@@ -55,9 +59,9 @@ now within 0.09 of it, on either side. Once the fingertip is behind the point wh
 first touched the face it is out of contact, and returns at v_free (and a_free); below the
 fit cut it speeds up at a_exit. Those pay for the slow end and the faster crawl-in. What
 is left of the cycle budget (`cycle_budget` of the constant speed's cycle, predicted at the
-trigger; checked every period: tipdrake.control.cycle_budget) buys a slow start of the
-retract too, at most `top_band` of tilt at v_cautious: the slope (z_c) information lies at
-the top of the range as the mass's lies at its low end.
+trigger: tipdrake.control.cycle_budget) buys a dwell where the push reversed, at most
+`top_dwell_s`: the slope (z_c) information lies at the top of the range as the mass's lies
+at its low end.
 """
 
 from __future__ import annotations
@@ -107,12 +111,12 @@ class SpeedLimits:
     a_exit: float = 0.2
     v_free: float = 0.1  # m/s, the return out of contact (behind the touch point)
     a_free: float = 1.0  # m/s^2, ditto
-    # The retract's slow top (tipdrake.control.cycle_budget): at most top_band of tilt at
-    # v_cautious, for as long as the rest of the retract still ends within cycle_budget of
-    # the constant speed's cycle. That cycle is predicted from the push's travel and errs
-    # low by 1-4 % (it leaves out the constant push's own overshoot), so the real ratios
-    # come out below the budget: 0.46-0.47 with 0.49 on the eta 0.65 pairs.
-    top_band: float = math.radians(1.0)
+    # s, the retract's dwell at the top (tipdrake.control.cycle_budget): where the push
+    # reversed, the finger holds still for at most this long, as long as the rest of the
+    # retract still ends within cycle_budget of the constant speed's cycle. That cycle is
+    # predicted from the push's travel and errs low by 1-6 % (it leaves out the constant
+    # push's own overshoot and reversal), so the real ratios come out below the budget.
+    top_dwell_s: float = 0.5
     cycle_budget: float = 0.49
 
     def __post_init__(self) -> None:
@@ -414,10 +418,9 @@ def retract_speed(
     too, so the same quasistatic cap applies; there is no F_safe constraint (the force
     grows back as theta falls). The speed ramps from v_prev at a_max: the reversal from
     the push is acceleration-bounded as well, and so is every change of speed after it.
-    slow: in one of the retract's slow parts (its top, from the trigger down to the budget's
-    top_tilt; its end, `settle_start_tilt` down to limits.fit_tilt), where the target is
-    v_cautious. accel: the ramp rate instead of a_max (limits.a_exit below the
-    fit cut).
+    slow: in the retract's slow end (`settle_start_tilt` down to limits.fit_tilt), where
+    the target is v_cautious. accel: the ramp rate instead of a_max (limits.a_exit below
+    the fit cut).
     """
     g = dtheta_dx if math.isfinite(dtheta_dx) and dtheta_dx > 0.0 else math.inf
     v_cap = limits.speed_cap(g) if math.isfinite(g) else limits.v_min

@@ -2,11 +2,12 @@
 
 tare (at rest, out of contact) -> approach (slowly, until contact) -> push (constant height,
 orientation locked; speed from the MPC or constant) -> retract (on the estimator's trigger
-or the safety monitor's abort, back to the start; with the MPC, slowly over the last degree
-the fit uses, then faster below it and fast once out of contact) -> hold (the object rests;
-the log gets its after-contact samples). The output is s, the fingertip's travel along the
-push direction from the start point; the LeafSystem turns it into a pose for differential
-IK.
+or the safety monitor's abort, back to the start; with the MPC, after a dwell where the
+push reversed as long as the cycle budget affords, slowly over the last degree the fit
+uses, then faster below it and fast once out of contact; an abort never dwells) -> hold
+(the object rests; the log gets its after-contact samples). The output is s, the
+fingertip's travel along the push direction from the start point; the LeafSystem turns it
+into a pose for differential IK.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import enum
 import math
 from dataclasses import dataclass
 
-from tipdrake.control.cycle_budget import can_stay_slow, deadline
+from tipdrake.control.cycle_budget import deadline, top_dwell
 from tipdrake.control.mpc_speed import (
     ForceModel,
     SpeedLimits,
@@ -68,12 +69,11 @@ class PushState:
     # tag's noise (0.2 deg a frame) neither toggles the speed nor ends the slow part early.
     settle: int = 0
     theta_lp: float = math.nan
-    # The retract's slow top (tipdrake.control.cycle_budget), set at the trigger: slow while
-    # the low-passed tilt is above top_tilt and the rest of the retract still ends by
-    # `deadline`; latched off (`top_over`) the first period either fails.
-    top_tilt: float = math.inf
+    # The retract's dwell at the top (tipdrake.control.cycle_budget): `deadline` is set at
+    # the trigger; where the push has reversed, the finger holds still until `dwell_end`
+    # (NaN until then), so that the rest of the retract still ends by the deadline.
     deadline: float = -math.inf
-    top_over: bool = False
+    dwell_end: float = math.nan
     reason: str = ""
 
     def __deepcopy__(self, memo) -> PushState:
@@ -139,13 +139,14 @@ class PushLogic:
             elif retract:
                 self._enter(st, Phase.RETRACT, t)
                 if self.scheduler is not None:
-                    st.top_tilt = self._tilt_now(st) - self.limits.top_band
                     st.deadline = deadline(self.limits, st.s, st.s_contact, st.t_contact, c.speed)
             elif st.s - st.s_contact > c.max_push:
                 self._enter(st, Phase.ABORT_RETRACT, t, "pushed the travel limit without trigger")
             else:
                 st.v = self._push_speed(st, t, dt, theta, model, f_safe)
         if st.phase in (Phase.RETRACT, Phase.ABORT_RETRACT):
+            if abort:  # a fault during the retract ends (or forbids) the dwell at once
+                st.dwell_end = t if math.isnan(st.dwell_end) else min(st.dwell_end, t)
             if st.s <= 0.0 and st.v <= 0.0:
                 st.s, st.v, st.t_home = 0.0, 0.0, t
                 self._enter(st, Phase.HOLD, t)
@@ -198,18 +199,13 @@ class PushLogic:
         else:
             # The low-pass lags a ramp by its time constant: add it back from the speed.
             theta = self._tilt_now(st)
-            top = not st.top_over and st.settle == 0 and theta > st.top_tilt
-            top = top and can_stay_slow(
-                lim,
-                theta,
-                st.s,
-                st.s_contact - FREE_MARGIN,
-                self.dtheta_dx,
-                st.v,
-                st.deadline - t,
-                dt,
-            )
-            st.top_over = not top
+            if st.v <= 0.0 and math.isnan(st.dwell_end):  # the push has just reversed
+                dwell = top_dwell(
+                    lim, theta, st.s, st.s_contact - FREE_MARGIN, self.dtheta_dx, st.deadline - t
+                )
+                st.dwell_end = t + dwell
+            if t < st.dwell_end:
+                return 0.0
             if st.settle == 0 and theta < settle_start_tilt(lim, st.v, self.dtheta_dx):
                 st.settle = 1
             if st.settle == 1 and theta < lim.fit_tilt:
@@ -219,7 +215,7 @@ class PushLogic:
                 st.v,
                 self.dtheta_dx,
                 dt,
-                slow=st.settle == 1 or top,
+                slow=st.settle == 1,
                 accel=lim.a_exit if st.settle == 2 else None,
             )
         # Brake so as to stop at the start point (s = 0) instead of passing it: the fastest
