@@ -37,8 +37,11 @@ sudden model change), the caps relax to the hardest-braking profile, so the QP i
 feasible and the finger brakes as hard as allowed.
 
 Whatever the model's error, the overshoot past the true trigger tilt stays below
-omega_max * latency_s (0.3 deg by default), since the speed never exceeds the tipping-rate
-cap; a good model brings it down to dtheta_dx v_min latency_s (~0.06 deg for the box).
+omega_max (latency_s + v_max / (2 a_max)), 1.3 deg by default, since the speed never
+exceeds the tipping-rate cap: the finger keeps its speed for latency_s, then stops at
+a_max. A good model brings it down to dtheta_dx v_min (latency_s + v_min / (2 a_max)),
+~0.1 deg for the box; measured on the noiseless bench, 0.19-0.35 deg past the logged tilt at
+the trigger call (the call comes at 7.7-11 mm/s, below).
 v_min is the paper's 5 mm/s: the push reaches the trigger as the constant-speed baseline
 does, so it overshoots no further than the baseline and the fit sees the same tilt range.
 Crawling in at 2 mm/s had cut that range by 0.1-0.4 deg, and the slope (z_c) information
