@@ -37,7 +37,7 @@ sudden model change), the caps relax to the hardest-braking profile, so the QP i
 feasible and the finger brakes as hard as allowed.
 
 Whatever the model's error, the overshoot past the true trigger tilt stays below
-omega_max (latency_s + v_max / (2 a_max)), 2.1 deg by default, since the speed never
+omega_max (latency_s + v_max / (2 a_max)), 1.3 deg by default, since the speed never
 exceeds the tipping-rate cap: the finger keeps its speed for latency_s, then stops at
 a_max. A good model brings it down to dtheta_dx v_min (latency_s + v_min / (2 a_max)),
 ~0.1 deg for the box; measured on the noiseless bench, 0.19-0.35 deg past the logged tilt at
@@ -89,18 +89,10 @@ _TRACK_TAU_S = 0.3  # tracking weight decays over the horizon: brake late, like 
 class SpeedLimits:
     """Speed bounds of the push and retract (SI).
 
-    omega_max is the quasistatic tipping-rate bound. Its default of 8 deg/s keeps the tilt
-    sensor's sample-and-hold lag (half a 25 Hz tag period) at 0.16 deg, below the tag's own
-    noise SD (0.2 deg a frame); the push's trigger is the measured force, which no tilt lag
-    delays. On the short objects (levers below 0.2 m; 5 mm/s at 0.18 m already tips at
-    1.6 deg/s) it lets the fingertip reach v_max, where 5 deg/s held it at ~15 mm/s.
-    Measured against 5 deg/s (benchmarks/bench_closed_loop.py --noiseless, 1000 replayed-
-    noise draws per pair): the flashlight at eta 0.65 went from +0.13 to +0.05 points behind
-    the constant speed, the heart at eta 0.65 from +0.04 to +0.02; the heart at eta 0.5 lost
-    0.02 points of its lead (-0.04 to -0.02). The heart's and flashlight's cycles are
-    0.04-1.4 s shorter, and their faster arrival overshoots the trigger by up to 0.14 deg
-    more than the constant speed does. Box and monitor, whose levers make v_max the cap,
-    are unchanged.
+    omega_max is the quasistatic tipping-rate bound. Its default of 5 deg/s keeps the tilt
+    sensor's sample-and-hold lag (half a 25 Hz tag period) at 0.1 deg, the low end of the
+    tag's own noise SD, and it is what a 50 % shorter cycle than the paper's 5 mm/s needs on
+    the short objects (5 mm/s at a 0.18 m lever already tips at 1.6 deg/s).
     """
 
     v_max: float = 0.02  # m/s, fingertip speed cap
@@ -110,7 +102,7 @@ class SpeedLimits:
     # (object and tool) that the fit models only through a smoothed theta''; at a_max the
     # MPC's speed-ups were 0.1 s pulses that left 2 mN m ripples in the torque residuals.
     a_speed_up: float = 0.02
-    omega_max: float = math.radians(8.0)  # rad/s
+    omega_max: float = math.radians(5.0)  # rad/s
     latency_s: float = 0.06  # s, F crossing F_safe -> finger reverses
     v_cautious: float = 0.005  # m/s, while no force model is usable (the paper's speed)
     # rad: the retract's slow end, from settle_tilt down to fit_tilt (the estimator's
