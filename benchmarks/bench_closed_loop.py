@@ -6,9 +6,11 @@ the reproduction's sweep runner, then prints per run: status, the combined estim
 relative errors, fit time, cycle time, wall time and real-time factor (the machine may be
 shared: wall times are what was measured, not a property of the code); per pair: the MPC /
 constant cycle ratio and the accuracy of each controller, the larger of |m| and |z_c| error
-(mean over the seeds); and how many pairs the MPC matches or beats. With --noiseless the
-sensors are ideal (tipdrake.experiments.ideal_sensors): the systematic error alone, which a
-few noisy seeds cannot resolve. With --out the runs' results.csv, logs and report.md are kept.
+(mean over the seeds; from two seeds on, with the standard error of the per-seed gap, seed i
+being the same sensor-noise stream for both controllers); and how many pairs the MPC matches
+or beats. With --noiseless the sensors are ideal (tipdrake.experiments.ideal_sensors): the
+systematic error alone, which a few noisy seeds cannot resolve. With --out the runs'
+results.csv, logs and report.md are kept.
 
 --replay-noise N (with --noiseless) then refits each ideal log N times with the sensor noise
 model of DESIGN.md added offline, draw i the same for both controllers' logs: on every F/T
@@ -65,6 +67,20 @@ def _accuracy(rows: list[dict]) -> float:
     """Mean over the runs of the larger of |m| and |z_c| relative error (NaN if any run
     has no estimate: a refused run is not accurate)."""
     return _mean([max(abs(r["rel_error_mass"]), abs(r["rel_error_z_c"])) for r in rows])
+
+
+def _paired_se(mpc: list[dict], const: list[dict]) -> float:
+    """Standard error over the seeds of the per-seed accuracy gap (MPC - constant; seed i
+    is the same sensor-noise stream for both controllers). NaN below two seeds or if a run
+    has no estimate."""
+    gaps = [
+        max(abs(m["rel_error_mass"]), abs(m["rel_error_z_c"]))
+        - max(abs(c["rel_error_mass"]), abs(c["rel_error_z_c"]))
+        for m, c in zip(mpc, const, strict=True)
+    ]
+    if len(gaps) < 2 or not all(math.isfinite(g) for g in gaps):
+        return math.nan
+    return float(np.std(gaps, ddof=1) / math.sqrt(len(gaps)))
 
 
 def _verdict(gaps: list[float], how: str) -> None:
@@ -191,7 +207,7 @@ def main() -> None:
         f"\n{'object':<11}{'eta':>5}  {'ctrl':<9}{'status':<9}{'m':>8}{'z_c':>8}{'theta*':>8}"
         f"{'fit ms':>8}{'cycle s':>9}{'paper s':>9}{'wall s':>8}{'RTF':>6}"
     )
-    ratios, gaps = [], []
+    ratios, gaps, unresolved = [], [], []
     for obj in objects:
         for eta in etas:
             timing = paper.timing(obj, eta)
@@ -215,12 +231,20 @@ def main() -> None:
                 ratios.append(ratio)
             err_mpc, err_const = _accuracy(mpc), _accuracy(const)
             gap = err_mpc - err_const
+            se = _paired_se(mpc, const)
             if math.isfinite(gap):
                 gaps.append(gap)
+                if gap > 0 and math.isfinite(se) and not gap > 2.0 * se:
+                    unresolved.append(f"{obj} {eta:g}")
             print(
                 f"{'':<18}cycle MPC / constant = {ratio:.2f}; max(|m|, |z_c|) error MPC "
                 f"{100 * err_mpc:.2f} % vs constant {100 * err_const:.2f} % "
-                f"({100 * gap:+.2f} points)"
+                f"({100 * gap:+.2f}"
+                + (
+                    f" +- {100 * se:.2f} points, SE over the seeds)"
+                    if math.isfinite(se)
+                    else " points)"
+                )
             )
     if ratios:
         print(
@@ -228,6 +252,8 @@ def main() -> None:
             f"range {min(ratios):.2f}-{max(ratios):.2f} over {len(ratios)} pairs"
         )
     _verdict(gaps, "ideal sensors" if args.noiseless else f"{args.seeds} seed(s), noisy")
+    if unresolved:
+        print(f"within 2 SE of equal (not resolved by {args.seeds} seeds): {', '.join(unresolved)}")
     ok = sum(r["status"] == "ok" for r in rows)
     print(f"{len(rows)} runs, {ok} ok, sweep wall-clock {elapsed / 60:.1f} min")
     if args.replay_noise:
