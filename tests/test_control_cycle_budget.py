@@ -104,11 +104,29 @@ def test_the_dwell_spends_the_budget_and_no_more():
     assert _rollout(lever, theta, s_contact, end) == pytest.approx(end, abs=0.03)
     # The deadline: cycle_budget of the constant speed's cycle after contact.
     budget = deadline(LIMITS, s, s_contact, 1.0, 0.005)
-    assert budget == pytest.approx(1.0 + LIMITS.cycle_budget * constant_cycle(s, s_contact, 0.005))
+    cycle = constant_cycle(s, s_contact, 0.005, LIMITS.a_max)
+    assert budget == pytest.approx(1.0 + LIMITS.cycle_budget * cycle)
     # Unusable inputs: no dwell, no exception.
     assert deadline(LIMITS, s, s_contact, math.nan, 0.005) == -math.inf
     assert top_dwell(LIMITS, theta, s, s_contact, g, math.nan) == 0.0
     assert top_dwell(LIMITS, math.nan, s, s_contact, g, 10.0) == 0.0
+
+
+@pytest.mark.parametrize("s_trigger", [0.027, 0.085])
+def test_constant_cycle_prediction_matches_the_constant_push_logic(s_trigger):
+    """From where the constant-speed push reversed, the prediction is that controller's
+    cycle: contact to back at the start, with its braking, reversal and stop."""
+    speed, s_contact = 0.005, 0.01
+    logic = PushLogic(PushConfig(controller="constant", speed=speed, limits=LIMITS), 4.0)
+    st = PushState(phase=Phase.PUSH, s=s_contact, v=speed, s_contact=s_contact, t_contact=0.0)
+    t, s_max = 0.0, 0.0
+    while st.phase in (Phase.PUSH, Phase.RETRACT) and t < 60.0:
+        _step(logic, st, t, 0.0, retract=st.s >= s_trigger)
+        s_max = max(s_max, st.s)
+        t += DT
+    assert st.phase == Phase.HOLD
+    predicted = constant_cycle(s_max, s_contact, speed, LIMITS.a_max)
+    assert st.t_home - st.t_contact == pytest.approx(predicted, abs=2 * DT)
 
 
 def test_the_trigger_brings_a_dwell_where_the_push_reversed_then_the_retract_speeds_up():

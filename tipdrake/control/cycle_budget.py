@@ -2,12 +2,24 @@
 
 The MPC has to finish its cycle in at most half the time of the paper's constant-speed push
 (issue 4); on the short tilt ranges (eta 0.65) it has about half the samples, and the ends
-of the range carry the information. So at the trigger it sets a deadline,
-`SpeedLimits.cycle_budget` of the constant speed's cycle predicted from the push's own
-travel. Where its push has reversed, the finger dwells, holding still (the object rests on
-it at the top tilt), for at most `SpeedLimits.top_dwell_s`, as long as the rest of the
-retract, at its default speeds, still ends by the deadline. The retract's other end is
-slow already.
+of the range carry the information. So where its push has reversed, it sets a deadline,
+`SpeedLimits.cycle_budget` of the constant speed's cycle predicted from that reversal
+point, and the finger dwells, holding still (the object rests on it at the top tilt), for
+at most `SpeedLimits.top_dwell_s`, as long as the rest of the retract, at its default
+speeds, still ends by the deadline. The retract's other end is slow already.
+
+The constant speed's cycle is predicted from where the push reversed, not from where the
+trigger fired: both controllers stop at the same tilt (the noiseless bench's maximum
+tilts agree within -0.08 to +0.03 deg), while the MPC meets its trigger faster and so
+further from its stop. With the constant speed's own braking, reversal and stop at a_max,
+the prediction is within 1 % of the constant speed's measured cycle on the 12 noiseless
+bench pairs (-0.8 to +0.3 % from the logged fingertip positions); from the trigger point
+without them, it was 1.4-5.6 % short, and the flashlight at eta 0.65 got no dwell (0.46 of
+the constant cycle; 0.48 with a 0.13 s dwell now). Only the three pairs whose dwell was
+short changed (the other nine runs are bit-identical); 1000 replayed-noise draws put them
+closer to the constant speed's accuracy: the flashlight at eta 0.65 from +0.126 to +0.088
+points behind, at eta 0.5 from +0.011 to +0.003, the heart at eta 0.65 from +0.040 to
++0.036.
 
 A dwell puts its samples at the top tilt itself. The slow band it replaced (the retract's
 first degree at v_cautious, checked every period against the same deadline) spread them
@@ -71,23 +83,27 @@ def retract_time(
     return t + travel_time(min(s_free, s), v_out, limits.v_free, limits.a_free, v_end=0.0)
 
 
-def constant_cycle(s: float, s_contact: float, speed: float) -> float:
-    """The paper's constant-speed cycle for this push (s): from contact at s_contact to the
-    trigger at s and back to the start, all at `speed`. It leaves out that run's own
-    overshoot past the trigger, so it errs low (the budget with it)."""
-    return (2.0 * s - s_contact) / speed
+def constant_cycle(s_reverse: float, s_contact: float, speed: float, accel: float) -> float:
+    """The paper's constant-speed cycle (s) for a push that reverses at travel s_reverse:
+    from contact at s_contact, at `speed`, braking to the reversal, back up to `speed` and
+    braking to a stop at the start, at `accel` (the push logic's ramps). Braking from the
+    trigger s_t stops at s_reverse = s_t + v^2 / 2a; the profile takes (2 s_t - s_contact) / v
+    + 2.5 v / a, which is (2 s_reverse - s_contact) / v + 1.5 v / a."""
+    return (2.0 * s_reverse - s_contact) / speed + 1.5 * speed / accel
 
 
 def deadline(
-    limits: SpeedLimits, s: float, s_contact: float, t_contact: float, speed: float
+    limits: SpeedLimits, s_reverse: float, s_contact: float, t_contact: float, speed: float
 ) -> float:
-    """At the trigger (travel s, contact at s_contact and t_contact): the time by which the
-    MPC's cycle should end, cycle_budget of the constant-speed (`speed`) one's. -inf (no
-    dwell at the top) when an input is unusable."""
-    values = (s, s_contact, t_contact, speed)
+    """Where the push reversed (travel s_reverse; contact at s_contact and t_contact): the
+    time by which the MPC's cycle should end, cycle_budget of the constant-speed (`speed`)
+    one's, whose ramps are at limits.a_max. -inf (no dwell at the top) when an input is
+    unusable."""
+    values = (s_reverse, s_contact, t_contact, speed)
     if not all(math.isfinite(x) for x in values) or speed <= 0.0:
         return -math.inf
-    return t_contact + limits.cycle_budget * constant_cycle(s, s_contact, speed)
+    cycle = constant_cycle(s_reverse, s_contact, speed, limits.a_max)
+    return t_contact + limits.cycle_budget * cycle
 
 
 def top_dwell(

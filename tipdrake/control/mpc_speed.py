@@ -61,8 +61,8 @@ bias under noise was 0.02-0.14 points below the constant speed's on 11 of 12 pai
 now within 0.09 of it, on either side. Once the fingertip is behind the point where it
 first touched the face it is out of contact, and returns at v_free (and a_free); below the
 fit cut it speeds up at a_exit. Those pay for the slow end and the faster crawl-in. What
-is left of the cycle budget (`cycle_budget` of the constant speed's cycle, predicted at the
-trigger: tipdrake.control.cycle_budget) buys a dwell where the push reversed, at most
+is left of the cycle budget (`cycle_budget` of the constant speed's cycle, predicted where
+the push reversed: tipdrake.control.cycle_budget) buys a dwell there, at most
 `top_dwell_s`: the slope (z_c) information lies at the top of the range as the mass's lies
 at its low end.
 """
@@ -116,9 +116,8 @@ class SpeedLimits:
     a_free: float = 1.0  # m/s^2, ditto
     # s, the retract's dwell at the top (tipdrake.control.cycle_budget): where the push
     # reversed, the finger holds still for at most this long, as long as the rest of the
-    # retract still ends within cycle_budget of the constant speed's cycle. That cycle is
-    # predicted from the push's travel and errs low by 1-6 % (it leaves out the constant
-    # push's own overshoot and reversal), so the real ratios come out below the budget.
+    # retract still ends within cycle_budget of the constant speed's cycle, predicted from
+    # that reversal point with the constant speed's own braking, reversal and stop.
     top_dwell_s: float = 0.5
     cycle_budget: float = 0.49
 

@@ -69,9 +69,10 @@ class PushState:
     # tag's noise (0.2 deg a frame) neither toggles the speed nor ends the slow part early.
     settle: int = 0
     theta_lp: float = math.nan
-    # The retract's dwell at the top (tipdrake.control.cycle_budget): `deadline` is set at
-    # the trigger; where the push has reversed, the finger holds still until `dwell_end`
-    # (NaN until then), so that the rest of the retract still ends by the deadline.
+    # The retract's dwell at the top (tipdrake.control.cycle_budget): the trigger makes
+    # `deadline` NaN (to be decided); where the push has reversed, it is set from the
+    # reversal point, and the finger holds still until `dwell_end` (NaN until then), so
+    # that the rest of the retract still ends by the deadline. -inf: no dwell.
     deadline: float = -math.inf
     dwell_end: float = math.nan
     reason: str = ""
@@ -139,7 +140,7 @@ class PushLogic:
             elif retract:
                 self._enter(st, Phase.RETRACT, t)
                 if self.scheduler is not None:
-                    st.deadline = deadline(self.limits, st.s, st.s_contact, st.t_contact, c.speed)
+                    st.deadline = math.nan  # decided where the push reverses
             elif st.s - st.s_contact > c.max_push:
                 self._enter(st, Phase.ABORT_RETRACT, t, "pushed the travel limit without trigger")
             else:
@@ -200,6 +201,8 @@ class PushLogic:
             # The low-pass lags a ramp by its time constant: add it back from the speed.
             theta = self._tilt_now(st)
             if st.v <= 0.0 and math.isnan(st.dwell_end):  # the push has just reversed
+                if math.isnan(st.deadline):
+                    st.deadline = deadline(lim, st.s, st.s_contact, st.t_contact, c.speed)
                 dwell = top_dwell(
                     lim, theta, st.s, st.s_contact - FREE_MARGIN, self.dtheta_dx, st.deadline - t
                 )
