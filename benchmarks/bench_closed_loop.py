@@ -63,21 +63,22 @@ def _mean(values: list[float]) -> float:
     return sum(finite) / len(finite) if len(finite) == len(values) and finite else math.nan
 
 
+def _larger_error(row: dict) -> float:
+    """The larger of a run's |m| and |z_c| relative errors (NaN without an estimate)."""
+    return max(abs(row["rel_error_mass"]), abs(row["rel_error_z_c"]))
+
+
 def _accuracy(rows: list[dict]) -> float:
     """Mean over the runs of the larger of |m| and |z_c| relative error (NaN if any run
     has no estimate: a refused run is not accurate)."""
-    return _mean([max(abs(r["rel_error_mass"]), abs(r["rel_error_z_c"])) for r in rows])
+    return _mean([_larger_error(r) for r in rows])
 
 
 def _paired_se(mpc: list[dict], const: list[dict]) -> float:
     """Standard error over the seeds of the per-seed accuracy gap (MPC - constant; seed i
     is the same sensor-noise stream for both controllers). NaN below two seeds or if a run
     has no estimate."""
-    gaps = [
-        max(abs(m["rel_error_mass"]), abs(m["rel_error_z_c"]))
-        - max(abs(c["rel_error_mass"]), abs(c["rel_error_z_c"]))
-        for m, c in zip(mpc, const, strict=True)
-    ]
+    gaps = [_larger_error(m) - _larger_error(c) for m, c in zip(mpc, const, strict=True)]
     if len(gaps) < 2 or not all(math.isfinite(g) for g in gaps):
         return math.nan
     return float(np.std(gaps, ddof=1) / math.sqrt(len(gaps)))
