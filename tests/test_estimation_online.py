@@ -1,6 +1,7 @@
 """OnlineEstimator's tipping call: after the force peak, and early enough for the MPC."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -13,10 +14,11 @@ QUIET = WrenchNoiseConfig(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 STILL = TiltNoiseConfig(sd_deg=0.0, zero_offset_deg=0.0, drop_prob=0.0, flip_prob=0.0)
 
 
-def _tipping_time(trial, config: OnlineConfig | None = None) -> float:
-    """When the online estimator, fed the log sample by sample, calls tipping (NaN: never)."""
+def _tipping_time(trial, config: OnlineConfig | None = None, blind: bool = False) -> float:
+    """When the online estimator, fed the log sample by sample, calls tipping (NaN: never).
+    blind: the tag is never seen, so only the force can call it."""
     est = OnlineEstimator(trial.meta.geometry(), config or OnlineConfig(eta=0.65), trial.meta)
-    fresh = trial.fresh
+    fresh = np.zeros(len(trial), dtype=bool) if blind else trial.fresh
     theta = np.where(fresh, trial.theta, 0.0)
     for i in range(len(trial)):
         est.add_sample(trial.t[i], trial.force[i], trial.p[i], theta[i], fresh[i])
@@ -40,22 +42,61 @@ def truth():
     return trial, trial.t[peak], trial.t[drop10]
 
 
-def test_noiseless_tipping_is_called_after_the_peak_before_a_10_percent_drop(truth):
+def test_noiseless_tipping_is_called_by_the_tilt_after_the_peak(truth):
+    """With the tag seen, the tilt calls it, at min_tilt (plus the slow tilt's lag), while
+    the force is still within 5 % of its peak; blind, the force's 5 % drop does."""
     trial, t_peak, t_drop10 = truth
-    t_tip = _tipping_time(trial)
-    assert t_peak < t_tip < t_drop10
     f = _push_force(trial)
-    k = int(np.searchsorted(trial.t, t_tip))
+    t_tilt = _tipping_time(trial)
+    assert t_peak < t_tilt < t_drop10
+    k = int(np.searchsorted(trial.t, t_tilt))
+    assert math.radians(0.25) < trial.theta[k] < math.radians(0.5)
+    assert f[k] > 0.95 * f.max()
+    t_force = _tipping_time(trial, blind=True)
+    assert t_tilt < t_force < t_drop10
+    k = int(np.searchsorted(trial.t, t_force))
     assert f[k] < 0.95 * f.max()  # min_drop: 5 % below the peak (of the slower force)
 
 
-@pytest.mark.parametrize("force_sd", [0.03, 0.09])
-def test_noisy_tipping_is_called_after_the_peak(truth, force_sd):
-    """The default sensor noise and three times it: never while the contact still loads."""
+@pytest.mark.parametrize(("force_sd", "tilt_sd"), [(0.03, 0.2), (0.09, 0.2), (0.03, 0.6)])
+def test_noisy_tipping_is_called_after_the_peak(truth, force_sd, tilt_sd):
+    """The default sensor noise, and three times its force or its tilt noise: never while
+    the contact still loads."""
     _, t_peak, _ = truth
     for seed in range(3):
-        cfg = SyntheticConfig(eta=0.65, wrench=WrenchNoiseConfig(force_sd=force_sd))
+        cfg = SyntheticConfig(
+            eta=0.65,
+            wrench=WrenchNoiseConfig(force_sd=force_sd),
+            tilt=TiltNoiseConfig(sd_deg=tilt_sd),
+        )
         assert _tipping_time(make_trial(SyntheticObject(), cfg, seed=seed)) > t_peak
+
+
+def test_the_tilt_call_stands_on_the_rest_tilt_and_keeps_f_max_tracking():
+    """A tag that reads 0.5 deg at rest with 0.2 deg of noise a frame: the contact loads
+    for a second without a call; the call comes once the tilt is clearly above its rest
+    level; F_max still follows the force until the force itself turns."""
+    rng = np.random.default_rng(0)
+    meta = make_trial(SyntheticObject(), SyntheticConfig(eta=0.65, wrench=QUIET)).meta
+    u = meta.geometry().push_direction
+    p = np.asarray(meta.pivot_point) - 0.2 * u
+    est = OnlineEstimator(meta.geometry(), OnlineConfig(eta=0.65), meta)
+    dt, frame = 0.002, 1.0 / 30.0
+    t = np.arange(0.0, 5.0, dt)
+    force = np.interp(t, [0.0, 2.0, 3.5, 5.0], [0.0, 0.0, 1.0, 0.8])  # N, peaks at 3.5 s
+    tilt_deg = np.interp(t, [0.0, 3.0, 4.0], [0.0, 0.0, 2.0])  # lifts at 3 s (unphysically)
+    frames = np.floor(t / frame).astype(int)
+    noise = rng.standard_normal(frames[-1] + 1) * 0.2
+    measured = np.radians(0.5 + tilt_deg + noise[frames])
+    called = math.nan
+    for i, ti in enumerate(t):
+        est.add_sample(ti, force[i] * u, p, measured[i], True)
+        if est.tipping and math.isnan(called):
+            called = ti
+    # The bar: 6 SDs of the slow tilt's noise at rest, 0.55 deg above its mean here.
+    assert math.degrees(est.lift_off_tilt) == pytest.approx(1.05, abs=0.1)
+    assert 3.25 < called < 3.5  # the tilt passes the bar at 3.28 s; the low-pass lags
+    assert est.f_max == pytest.approx(1.0, abs=0.01)
 
 
 def test_a_soft_contact_noise_does_not_fake_the_peak():

@@ -118,7 +118,7 @@ class SpeedLimits:
     # reversed, the finger holds still for at most this long, as long as the rest of the
     # retract still ends within cycle_budget of the constant speed's cycle, predicted from
     # that reversal point with the constant speed's own braking, reversal and stop.
-    top_dwell_s: float = 0.5
+    top_dwell_s: float = 2.0
     cycle_budget: float = 0.49
 
     def __post_init__(self) -> None:

@@ -29,16 +29,24 @@ class OnlineConfig:
     force_tau_s: float = 0.02  # low-pass time constant of the trigger's force
     min_contact_s: float = 0.5  # no trigger before this long in contact
     debounce_s: float = 0.03  # the force must stay below eta F_max this long
-    # Tipping has begun once the push force, low-passed over tipping_tau_s, fell below its
-    # peak by min_drop of it or by drop_sds SDs of its noise (measured out of contact),
-    # whichever is more. The force peaks where tipping starts (it rises while the contact
-    # loads), so the call comes after the peak. The force model is fitted only from then
-    # on, so the MPC pushes at the cautious speed until it is: 10 % held it back for the
-    # first 3.4 deg of the heart's 9.7 at eta 0.65. The noise floor matters on a soft
-    # contact, whose slow loading ramp noise can dip below its running maximum: at k = 100
-    # N/m and the default noise a bare 10 % rule called tipping 2 s before the peak.
+    # Tipping has begun (the object lifted off its far edge) once either of two signs shows.
+    # The force: low-passed over tipping_tau_s, it fell below its peak by min_drop of it
+    # or by drop_sds SDs of its noise (measured out of contact), whichever is more. The
+    # force peaks where tipping starts (it rises while the contact loads), so this comes
+    # after the peak; the noise floor matters on a soft contact, whose slow loading ramp
+    # noise can dip below its running maximum (at k = 100 N/m and the default noise a bare
+    # 10 % rule called tipping 2 s before the peak). The tilt: low-passed over
+    # tipping_tau_s, it rose above its mean at rest by tilt_sds SDs of its noise there
+    # (measured out of contact, so the tag's residual zero offset and its noise on this rig
+    # set the bar) and by at least min_tilt. On an object whose force falls slowly, 5 %
+    # comes late: the flashlight's at 1.6 deg (of 5.6 at eta 0.65), where its tilt passed
+    # 0.25 deg 0.9 s before. The force model is fitted only from the call on, and the MPC
+    # pushes at the cautious speed until it is. F_max is tracked until the force's own
+    # call, whichever sign came first.
     min_drop: float = 0.05
     drop_sds: float = 6.0
+    tilt_sds: float = 6.0
+    min_tilt: float = math.radians(0.25)
     tipping_tau_s: float = 0.1  # s; the call is not urgent, so filter more than the trigger
     model_min_samples: int = 50  # tipping samples before the force model is "valid"
     # s, the low-pass of each of the two differences that take the fingertip's acceleration
@@ -91,6 +99,12 @@ class OnlineEstimator:
         self.f_max = math.nan
         self._slow_force = 0.0  # the push force low-passed over tipping_tau_s, N
         self._slow_max = -math.inf  # its peak since contact, N
+        self._peak_passed = False  # the slow force fell from its peak: F_max is final
+        self._slow_tilt = math.nan  # the tilt low-passed over tipping_tau_s, rad
+        # Welford's count, mean and sum of squares of the slow tilt out of contact.
+        self._rest_n = 0
+        self._rest_tilt = 0.0
+        self._rest_m2 = 0.0
         self.contact = False
         self.contact_since = math.nan
         self.tipping = False
@@ -172,17 +186,28 @@ class OnlineEstimator:
         self.torque += alpha * (tau - self.torque)
         if tag_visible and theta == theta:
             self.theta = theta
+            if self._slow_tilt == self._slow_tilt:
+                self._slow_tilt += beta * (theta - self._slow_tilt)
+            else:
+                self._slow_tilt = theta
+        if not self.contact and not self.retract and self._slow_tilt == self._slow_tilt:
+            self._rest_n += 1
+            delta = self._slow_tilt - self._rest_tilt
+            self._rest_tilt += delta / self._rest_n
+            self._rest_m2 += delta * (self._slow_tilt - self._rest_tilt)
 
         if not self.contact and self.force > c.contact_force and not self.retract:
             self.contact, self.contact_since = True, t
             self.f_max = self.force
         if not self.contact:
             return
-        if not self.tipping:
+        if not self._peak_passed:
             self.f_max = max(self.f_max, self.force)
             self._slow_max = max(self._slow_max, self._slow_force)
             if self._slow_force < self._slow_max - self._tipping_drop(beta):
-                self.tipping = True
+                self._peak_passed = self.tipping = True
+        if not self.tipping and self._slow_tilt > self.lift_off_tilt:
+            self.tipping = True
         if self.tipping and not self.retract and tag_visible and theta == theta:
             cs, sn = math.cos(theta), math.sin(theta)
             ne = self._ne
@@ -227,6 +252,15 @@ class OnlineEstimator:
         return max(c.min_drop * self._slow_max, c.drop_sds * sd * math.sqrt(beta / (2.0 - beta)))
 
     # -- derived quantities ---------------------------------------------------------------
+    @property
+    def lift_off_tilt(self) -> float:
+        """Tilt (rad) that calls tipping: the slow tilt's mean at rest plus the larger of
+        tilt_sds SDs of its noise there and min_tilt."""
+        c = self.config
+        n = self._rest_n
+        sd = math.sqrt(self._rest_m2 / (n - 1)) if n > 1 else 0.0
+        return self._rest_tilt + max(c.min_tilt, c.tilt_sds * sd)
+
     @property
     def f_safe(self) -> float:
         return self.config.eta * self.f_max
