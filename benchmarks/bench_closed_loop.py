@@ -89,13 +89,12 @@ def _verdict(gaps: list[float], how: str) -> None:
     if not gaps:
         return
     worse = [g for g in gaps if g > 0]
+    by = f"{100 * min(worse):.2f}" if worse else ""
+    if len(worse) > 1:
+        by += f"-{100 * max(worse):.2f}"
     print(
         f"MPC accuracy equal or better on {len(gaps) - len(worse)} of {len(gaps)} pairs"
-        + (
-            f"; worse by {100 * min(worse):.2f}-{100 * max(worse):.2f} points on the others"
-            if worse
-            else ""
-        )
+        + (f"; worse by {by} points on the other{'s' if len(worse) > 1 else ''}" if worse else "")
         + f" ({how})"
     )
 
