@@ -139,3 +139,19 @@ def test_the_tools_inertia_is_removed_from_the_force():
             assert max(seen) < 0.001
         else:
             assert max(seen) > 0.01
+
+
+def test_the_force_model_starts_at_the_fits_tilt_cut(truth):
+    """The model is fitted from the offline fit's 1 deg cut on, where the table no longer
+    bears inside the pivot edge, though tipping is called at 0.3 deg: its first valid
+    prediction already has the toppling angle."""
+    trial, _, _ = truth
+    meta = trial.meta
+    est = OnlineEstimator(meta.geometry(), OnlineConfig(eta=0.65), meta)
+    for i in range(len(trial)):
+        est.add_sample(trial.t[i], trial.force[i], trial.p[i], trial.theta[i], trial.fresh[i])
+        if est.model()[2]:
+            break
+    assert est.tipping and trial.theta[i] >= math.radians(1.0)
+    # 50 samples above the cut, 0.07 deg of tilt: the prediction is off by 1.0 %.
+    assert est.theta_star() == pytest.approx(SyntheticObject().theta_star, rel=0.02)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tipdrake.estimation.estimate import Estimate, estimate
+from tipdrake.estimation.estimate import Estimate, EstimatorSettings, estimate
 from tipdrake.mechanics import PivotGeometry
 from tipdrake.trial import Trial, TrialMeta
 
@@ -49,6 +49,12 @@ class OnlineConfig:
     min_tilt: float = math.radians(0.25)
     tipping_tau_s: float = 0.1  # s; the call is not urgent, so filter more than the trigger
     model_min_samples: int = 50  # tipping samples before the force model is "valid"
+    # rad: the force model is fitted from tipping samples at or above this tilt only, the
+    # offline fit's cut (EstimatorSettings.min_fit_tilt): below it the table still bears
+    # inside the pivot edge, and on the heart the force still rises to 0.7 deg. Fitted from
+    # the tilt's call (0.4-0.7 deg) on, 50 samples there predicted a toppling angle of 1.3
+    # deg in 2 of 80 noisy heart runs at eta 0.65, and the watchdog refused them.
+    min_model_tilt: float = EstimatorSettings().min_fit_tilt
     # s, the low-pass of each of the two differences that take the fingertip's acceleration
     # from its positions. With the log's tool_mass, the tool's inertial force m_tool a is
     # removed from what the trigger and the model see, as the offline fit removes it: the
@@ -208,7 +214,7 @@ class OnlineEstimator:
                 self._peak_passed = self.tipping = True
         if not self.tipping and self._slow_tilt > self.lift_off_tilt:
             self.tipping = True
-        if self.tipping and not self.retract and tag_visible and theta == theta:
+        if self.tipping and not self.retract and tag_visible and theta >= c.min_model_tilt:
             cs, sn = math.cos(theta), math.sin(theta)
             ne = self._ne
             ne[0] += cs * cs
