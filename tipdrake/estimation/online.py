@@ -40,9 +40,9 @@ class OnlineConfig:
     # (measured out of contact, so the tag's residual zero offset and its noise on this rig
     # set the bar) and by at least min_tilt. On an object whose force falls slowly, 5 %
     # comes late: the flashlight's at 1.6 deg (of 5.6 at eta 0.65), where its tilt passed
-    # 0.25 deg 0.9 s before. The force model is fitted only from the call on, and the MPC
-    # pushes at the cautious speed until it is. F_max is tracked until the force's own
-    # call, whichever sign came first.
+    # 0.25 deg 0.9 s before. The force model is fitted only from the call (and
+    # min_model_tilt) on, and the MPC pushes at the cautious speed until it is. F_max is
+    # tracked until the force's own call, whichever sign came first.
     min_drop: float = 0.05
     drop_sds: float = 6.0
     tilt_sds: float = 6.0
