@@ -49,6 +49,12 @@ class OnlineConfig:
     min_tilt: float = math.radians(0.25)
     tipping_tau_s: float = 0.1  # s; the call is not urgent, so filter more than the trigger
     model_min_samples: int = 50  # tipping samples before the force model is "valid"
+    # rad: and the SD of their tilts. 50 samples are 0.1 s, two or three camera frames:
+    # of nearly the same tilt, they made the 2x2 solve near-singular (b/a = 40 on a noisy
+    # heart run at eta 0.65, a toppling angle of 1.4 deg at 1.3), and the watchdog refused
+    # the trial. The SD is the normal equations' own: det / n^2 = var(theta) for small
+    # tilt differences.
+    model_min_tilt_sd: float = math.radians(0.1)
     # rad: the force model is fitted from tipping samples at or above this tilt only, the
     # offline fit's cut (EstimatorSettings.min_fit_tilt): below it the table still bears
     # inside the pivot edge, and on the heart the force still rises to 0.7 deg. Fitted from
@@ -275,7 +281,8 @@ class OnlineEstimator:
         """(a, b, valid) of tau = a cos(theta) - b sin(theta) from the tipping samples."""
         s_cc, s_cs, s_ss, s_ct, s_st = self._ne
         det = s_cc * s_ss - s_cs * s_cs
-        if self._n_model < self.config.model_min_samples or det <= 1e-12 * (s_cc * s_ss + 1e-30):
+        n, c = self._n_model, self.config
+        if n < c.model_min_samples or det < (n * c.model_min_tilt_sd) ** 2:
             return math.nan, math.nan, False
         # [cc -cs; cs -ss] [a b]^T = [ct st]^T  (rows: sum c*(a c - b s), sum s*(a c - b s))
         a = (s_ct * s_ss - s_cs * s_st) / det
