@@ -155,3 +155,31 @@ def test_the_force_model_starts_at_the_fits_tilt_cut(truth):
     assert est.tipping and trial.theta[i] >= math.radians(1.0)
     # 50 samples above the cut, 0.07 deg of tilt: the prediction is off by 1.0 %.
     assert est.theta_star() == pytest.approx(SyntheticObject().theta_star, rel=0.02)
+
+
+def test_a_force_model_from_one_tilt_is_not_valid():
+    """Samples of (nearly) one tilt leave the 2x2 solve near-singular: on a noisy heart run
+    two camera frames of 1.23 and 1.24 deg predicted a toppling angle of 1.4 deg. The model
+    waits for 0.1 deg of spread (SD) in its tilts, however many samples it has."""
+    meta = make_trial(SyntheticObject(), SyntheticConfig(eta=0.65, wrench=QUIET)).meta
+    u = meta.geometry().push_direction
+    p = np.asarray(meta.pivot_point) - 0.05 * u + [0.0, 0.0, 0.2]  # pushed 0.2 m up
+    est = OnlineEstimator(meta.geometry(), OnlineConfig(eta=0.65), meta)
+    t = 0.0
+    for _ in range(500):  # out of contact
+        est.add_sample(t, 0.0 * u, p, 0.0, True)
+        t += 0.002
+    for _ in range(150):  # the contact loads
+        est.add_sample(t, 0.9 * u, p, 0.0, True)
+        t += 0.002
+    for k in range(300):  # 0.6 s at two tilts, 1.23 and 1.24 deg; 5 mN less force at the second
+        frame = k // 50 % 2
+        est.add_sample(t, (0.9 - 0.005 * frame) * u, p, math.radians(1.23 + 0.01 * frame), True)
+        t += 0.002
+    # Without the spread rule: valid, a toppling angle of 3.9 deg.
+    assert est.tipping and est._n_model > 250 and not est.model()[2]
+    for k in range(300):  # the tilt moves on, 0.9 deg over 0.6 s, and the force falls
+        tilt = 1.24 + 0.003 * k
+        est.add_sample(t, 0.9 * (1.0 - (tilt - 1.24) / 20.0) * u, p, math.radians(tilt), True)
+        t += 0.002
+    assert est.model()[2]
