@@ -33,19 +33,18 @@ The dwell's cap, top_dwell_s, is 2 s: since the online estimator calls tipping f
 tilt as well (tipdrake.estimation.online), the MPC leaves the cautious speed sooner (on the
 noiseless bench by 0.5-0.9 s then; 0.3-0.8 s on the box, the flashlight and the heart now,
 at 1.4-1.5 deg of tilt instead of 1.7-2.8), and a 0.5 s cap left most of that time unspent
-while the slow first degrees of the push were gone.
-Measured on the 12 noiseless bench pairs with 1000 replayed-noise draws each, with the
-force model still fitted from the tipping call on, the MPC's gap to the constant speed's
-accuracy with a cap of 0.5 / 1 / 2 s: the flashlight
-at eta 0.65 +0.039 / +0.002 / +0.002 points (+0.088 before the tilt call), the heart at eta
-0.65 +0.113 / +0.040 / +0.011 (+0.036), every other pair better at every cap. The longer
-dwells cost the long ranges part of their lead (the monitor at eta 0.65 -0.16 / -0.10 /
--0.03 points) and lengthen their cycles (the box at eta 0.1 by 1.5 s, to 0.36 of the
-constant cycle), but the short ranges, bound by the budget, need them. With the force model
-then fitted from the offline fit's 1 deg cut on, once its tilts spread by 0.1 deg
-(tipdrake.estimation.online), at 2 s: the flashlight at eta 0.65 +0.028 +- 0.033 points
-and at eta 0.1 +0.004 +- 0.012, the heart at eta 0.65 -0.017 +- 0.025, every other pair
-0.011-0.132 better.
+while the slow first degrees of the push were gone. Measured on the 12 noiseless bench
+pairs with 1000 replayed-noise draws each, with the force model still fitted from the
+tipping call on, the MPC's gap to the constant speed's accuracy with a cap of 0.5 / 1 / 2
+s: the flashlight at eta 0.65 +0.039 / +0.002 / +0.002 points (+0.088 before the tilt
+call), the heart at eta 0.65 +0.113 / +0.040 / +0.011 (+0.036), every other pair better at
+every cap. The longer dwells cost the long ranges part of their lead (the monitor at eta
+0.65 -0.16 / -0.10 / -0.03 points) and lengthen their cycles (the box at eta 0.1 by 1.5 s,
+to 0.36 of the constant cycle), but the short ranges, bound by the budget, need them. With
+the force model then fitted from the offline fit's 1 deg cut on, once its tilts spread by
+0.1 deg (tipdrake.estimation.online), at 2 s: the flashlight at eta 0.65 +0.028 +- 0.033
+points and at eta 0.1 +0.004 +- 0.012, the heart at eta 0.65 -0.017 +- 0.025, every other
+pair 0.011-0.132 better.
 
 The dwell is decided once, on where the fingertip is when it reverses, so what the
 prediction leaves out of the braking before it is paid for already. The prediction is
