@@ -2,14 +2,18 @@
 
 Loopback tests run the session's thread and the emulator's thread for well under a second
 each; assertions are about behaviour (faults, counters, step sizes), never about timing.
+The fault-during-a-ramp tests drive `poll()` themselves, in lock step with a test-side robot
+and a test clock: they are deterministic.
 """
 
+import re
 import socket
 import time
 
 import numpy as np
 import pytest
 
+from tipdrake.hardware import egm_pb2
 from tipdrake.hardware.egm_emulator import EgmEmulatorConfig, EgmFaultInjection, EgmRobotEmulator
 from tipdrake.hardware.egm_messages import (
     MotorState,
@@ -18,9 +22,13 @@ from tipdrake.hardware.egm_messages import (
     encode_sensor_message,
 )
 from tipdrake.hardware.egm_session import EgmFault, EgmSession, EgmSessionConfig, EgmTimeoutError
+from tipdrake.hardware.joint_model import FirstOrderJointModel
 
 MAX_STEP = 0.004
+CYCLE = 0.004
+STEP_CHANGE = EgmSessionConfig().max_accel_rad_s2 * CYCLE**2  # rad per reply, per reply
 Q0 = np.array([0.0, 0.1, -0.1, 0.0, 0.5, 0.0])
+TOL = 1e-12  # rad: rounding
 
 
 @pytest.fixture
@@ -79,15 +87,20 @@ def test_robot_stops_sending_session_reports_comm_timeout_and_holds(session):
     assert np.all(session.velocity() == 0.0)
 
 
-def test_motors_off_latches_fault_and_commands_the_feedback_position(session):
+def test_motors_off_latches_fault_and_brakes_the_command_to_rest(session):
     faults = EgmFaultInjection(motors_off_after_s=0.2)
     emulator = run_pair(session, faults, Q0 + 0.5, seconds=0.5)
     assert session.fault == EgmFault.MOTORS_OFF
-    feedback = session.feedback()
-    assert feedback.motor_state == MotorState.OFF
-    # after the fault every reply is the robot's own position (a stop, not a motion step:
-    # the reference falls back from where it led the arm to where the arm is)
-    np.testing.assert_allclose(emulator.reference(), feedback.q, atol=1e-9)
+    assert session.feedback().motor_state == MotorState.OFF
+    # the command ramps down to rest where it is (it never falls back to the arm, which
+    # lags it): every step and change of step within the limits, the last ones zero
+    commands = np.array([q for _, q in emulator.received_commands])
+    steps = np.diff(commands, axis=0)
+    assert np.abs(steps).max() <= MAX_STEP + TOL
+    assert np.abs(np.diff(steps, axis=0)).max() <= STEP_CHANGE + TOL
+    np.testing.assert_array_equal(steps[-10:], 0.0)
+    np.testing.assert_array_equal(emulator.reference(), session.last_command())
+    assert np.abs(session.feedback().q - session.last_command()).max() > MAX_STEP
 
 
 def test_nan_target_is_refused_and_latches_hold(session):
@@ -162,7 +175,8 @@ def test_drain_answers_only_the_newest_and_step_is_limited(session, robot):
     time.sleep(0.05)
     assert poll_until_idle(session) == 1
     reply = robot.reply()
-    np.testing.assert_allclose(reply.q - Q0, MAX_STEP, atol=1e-12)
+    # the first step from rest is one step change (the ramp), not a clipped full step
+    np.testing.assert_allclose(reply.q - Q0, STEP_CHANGE, atol=1e-15)
     np.testing.assert_array_equal(reply.qd, np.zeros(6))
     status = session.status()
     assert status.last_seqno == 4
@@ -177,12 +191,190 @@ def test_seqno_restart_mid_session_is_a_fault(session, robot):
     assert session.fault == EgmFault.SESSION_RESTART
 
 
-def test_clear_fault_resumes_from_the_feedback(session, robot):
-    robot.feedback(1, motor_state=MotorState.OFF)
-    session.poll(0.5)
-    assert session.fault == EgmFault.MOTORS_OFF
-    assert session.clear_fault() is False  # still off
-    robot.feedback(2)
-    session.poll(0.5)
-    assert session.clear_fault() is True
+# -- faults during a fast ramp, in lock step ---------------------------------------------------
+
+STEP_TARGET = Q0 + np.radians(10.0) * np.array([1, -1, 1, 1, -1, 1])  # a 10 deg step
+FAULT_REPLY = 35  # the ramp is at its full speed (max step per reply) by then
+COMM_TIMEOUT = 0.1
+
+
+class FakeClock:
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class LockstepRobot:
+    """The controller in lock step with the session: each `cycle()` advances the test
+    clock by 4 ms, sends one EgmRobot, lets the session `poll()` and reads its reply
+    (blocking on the socket, never on time), then moves the joints with ABB's first-order
+    law towards the newest reply, reusing the last one when none came (as the controller
+    does). Motors off freeze the joints."""
+
+    def __init__(self, session: EgmSession, clock: FakeClock):
+        self.session, self.clock = session, clock
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(1.0)
+        self.model = FirstOrderJointModel(Q0)
+        self.q_ref = Q0.copy()
+        self.cycles = 0
+        self.seqno = 1
+        self.motor_state = MotorState.ON
+        self.replies: list[np.ndarray] = []
+        self.answered: list[int] = []  # the robot cycle of each reply
+
+    def message(self) -> bytes:
+        return encode_robot_message(
+            self.seqno, 4 * self.cycles, self.model.position(), self.q_ref,
+            CYCLE * self.cycles, motor_state=self.motor_state,
+        )  # fmt: skip
+
+    def cycle(self, data: bytes | None = None, silent: bool = False) -> None:
+        self.clock.now += CYCLE
+        self.cycles += 1
+        if silent:
+            self.session.poll(0.0)
+        else:
+            self.sock.sendto(self.message() if data is None else data, self.session.local_address)
+            self.seqno += 1
+            if self.session.poll(1.0):
+                self.q_ref = decode_sensor_message(self.sock.recv(65535)).q
+                self.replies.append(self.q_ref)
+                self.answered.append(self.cycles)
+        if self.motor_state == MotorState.ON:
+            self.model.step(self.q_ref, np.zeros(6), CYCLE)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+@pytest.fixture
+def lockstep():
+    clock = FakeClock()
+    session = EgmSession(
+        EgmSessionConfig(port=0, comm_timeout_s=COMM_TIMEOUT, max_step_rad=MAX_STEP), clock=clock
+    )
+    robot = LockstepRobot(session, clock)
+    yield session, robot
+    robot.close()
+    session.close()
+
+
+def truncated_before_states(message: bytes) -> bytes:
+    """The datagram cut where motorState (field 4) begins, as a truncation can: it still
+    parses, with header, feedback and planned joints, but says nothing of the robot's state."""
+    msg = egm_pb2.EgmRobot.FromString(message)
+    for name in ("motorState", "mciState", "mciConvergenceMet", "rapidExecState"):
+        msg.ClearField(name)
+    prefix = msg.SerializeToString()
+    assert message.startswith(prefix)  # fields go out in number order: a true truncation
+    return prefix
+
+
+def inject(fault: str, session: EgmSession, robot: LockstepRobot) -> None:
+    """Start `fault` at this robot cycle."""
+    if fault == "nan_target":
+        assert session.set_target(np.full(6, np.nan)) is False
+    elif fault == "motors_off":
+        robot.motor_state = MotorState.OFF
+    elif fault == "restart":
+        robot.seqno = 0
+    elif fault == "comm_loss":
+        for _ in range(round(1.2 * COMM_TIMEOUT / CYCLE)):
+            robot.cycle(silent=True)
+    elif fault == "truncated":
+        robot.cycle(truncated_before_states(robot.message()))
+
+
+FAULTS = {
+    "nan_target": (EgmFault.INVALID_TARGET, r"non-finite joint target \[nan, .*\]"),
+    "motors_off": (EgmFault.MOTORS_OFF, r"robot motors OFF"),
+    "restart": (EgmFault.SESSION_RESTART, r"robot seqno restarted at 0"),
+    "comm_loss": (EgmFault.COMM_TIMEOUT, r"no robot message for 10\d ms \(limit 100 ms\)"),
+    "truncated": (EgmFault.PROTOCOL, r"robot message without motorState and mciState"),
+}
+
+
+@pytest.mark.parametrize("fault", FAULTS)
+def test_fault_during_a_fast_ramp_brakes_to_rest_within_every_limit(lockstep, fault):
+    session, robot = lockstep
+    robot.cycle()
+    session.set_target(STEP_TARGET)
+    while len(robot.replies) < FAULT_REPLY:
+        robot.cycle()
+    steps = np.diff(robot.replies, axis=0)
+    assert np.abs(steps[-1]).max() == pytest.approx(MAX_STEP)  # at full speed
+    q_fault, step_fault = robot.replies[-1], steps[-1]
+    inject(fault, session, robot)
+    for _ in range(60):
+        robot.cycle()
+
+    code, message = FAULTS[fault]
+    status = session.status()
+    assert status.fault == code and re.fullmatch(message, status.fault_message)
+    assert status.fault_text == f"EGM fault {code.value}: {status.fault_message}"
+    replies = np.array(robot.replies)
+    steps = np.diff(replies, axis=0)
+    changes = np.diff(steps, axis=0)
+    assert np.abs(steps).max() <= MAX_STEP + TOL
+    consecutive = np.diff(robot.answered)[1:] == 1  # step changes the robot applies as such
+    assert np.abs(changes[consecutive]).max() <= STEP_CHANGE + TOL
+    np.testing.assert_array_equal(steps[-20:], 0.0)  # at rest, and it stays there
+    travel = np.abs(replies[-1] - q_fault)
+    v = np.abs(step_fault) / CYCLE
+    assert np.all(travel <= v**2 / (2 * session.config.max_accel_rad_s2) + TOL)  # v^2 / 2a
+    if fault == "comm_loss":
+        # the robot stood on its last command through the gap: the hold starts from rest
+        assert not consecutive.all()
+        np.testing.assert_array_equal(replies[FAULT_REPLY], replies[FAULT_REPLY - 1])
+    else:
+        assert consecutive.all()
+        assert travel.max() > MAX_STEP  # it braked: it did not stop dead in one reply
+    after = np.abs(steps[FAULT_REPLY - 1 :]).max()
+    print(f"{fault}: largest per-reply step after the fault {np.degrees(after):.3f} deg")
+
+
+def test_garbage_datagram_during_a_ramp_is_counted_and_the_ramp_goes_on(lockstep):
+    session, robot = lockstep
+    robot.cycle()
+    session.set_target(STEP_TARGET)
+    while len(robot.replies) < FAULT_REPLY:
+        robot.cycle()
+    robot.cycle(b"\x0a\x05\x08")  # does not parse: no reply this cycle
+    while len(robot.replies) < 120:
+        robot.cycle()
     assert session.fault == EgmFault.NONE
+    assert session.status().counters.malformed == 1
+    steps = np.diff(robot.replies, axis=0)
+    assert np.abs(steps).max() <= MAX_STEP + TOL
+    assert np.abs(np.diff(steps, axis=0)).max() <= STEP_CHANGE + TOL
+    np.testing.assert_allclose(robot.replies[-1], STEP_TARGET, atol=TOL)  # on the target
+
+
+def test_clear_fault_resumes_from_the_held_command_once_the_robot_is_there(lockstep):
+    session, robot = lockstep
+    robot.cycle()
+    session.set_target(STEP_TARGET)
+    while len(robot.replies) < FAULT_REPLY:
+        robot.cycle()
+    robot.motor_state = MotorState.OFF  # the arm stops behind the command
+    for _ in range(40):
+        robot.cycle()
+    held = session.last_command()
+    assert session.clear_fault() is False  # motors still off
+    robot.motor_state = MotorState.ON
+    robot.cycle()
+    assert np.abs(robot.model.position() - held).max() > MAX_STEP
+    assert session.clear_fault() is False  # active, but the arm is far from the hold
+    while np.abs(session.feedback().q - held).max() > MAX_STEP:
+        robot.cycle()  # the arm's own servo closes the gap to the held command
+    np.testing.assert_array_equal(session.last_command(), held)  # the hold never moved
+    assert session.clear_fault() is True and session.fault == EgmFault.NONE
+    robot.cycle()  # no target after the clear: the hold goes on
+    np.testing.assert_array_equal(robot.replies[-1], held)
+    session.set_target(held + 1.0)
+    robot.cycle()
+    np.testing.assert_allclose(robot.replies[-1] - held, STEP_CHANGE, atol=1e-15)

@@ -21,7 +21,6 @@ from tipdrake.hardware.egm_messages import (
     encode_sensor_message,
     iter_wire_fields,
 )
-from tipdrake.hardware.joint_command import InvalidJointTarget, limit_joint_step
 from tipdrake.hardware.sequence import Arrival, SequenceTracker
 
 Q = np.array([0.1, -0.2, 0.3, -0.4, 0.5, -0.6])  # rad
@@ -100,6 +99,21 @@ def test_undefined_rapid_state_counts_as_running():
     assert not decode_robot_message(data).egm_active
 
 
+def test_robot_message_without_motor_or_mci_state_names_them_and_is_not_active():
+    full = encode_robot_message(1, 0, Q, Q, 0.0)
+    assert decode_robot_message(full).missing_states == ()
+    msg = egm_pb2.EgmRobot.FromString(full)
+    msg.ClearField("motorState")
+    feedback = decode_robot_message(msg.SerializeToString())
+    assert feedback.missing_states == ("motorState",) and not feedback.egm_active
+    msg.ClearField("mciState")
+    msg.ClearField("rapidExecState")  # may be absent (read as UNDEFINED, running)
+    assert decode_robot_message(msg.SerializeToString()).missing_states == (
+        "motorState",
+        "mciState",
+    )
+
+
 def _rw7_robot_with_force() -> bytes:
     msg = egm_pb2.EgmRobot.FromString(encode_robot_message(1, 0, Q, Q, 0.0))
     msg.measuredForce.fcActive = True
@@ -165,16 +179,3 @@ def test_sequence_tracker_wraps_uint32():
     assert tracker.classify(2**32 - 1) == Arrival.FIRST
     assert tracker.classify(0) == Arrival.NEXT
     assert tracker.classify(2**32 - 1) == Arrival.LATE
-
-
-def test_joint_step_limit_and_joint_limits():
-    base = np.zeros(6)
-    target = np.array([1.0, -1.0, 0.001, 0.0, 10.0, -0.002])
-    q = limit_joint_step(target, base, max_step=0.004)
-    np.testing.assert_allclose(q, [0.004, -0.004, 0.001, 0.0, 0.004, -0.002])
-    near_limit = np.array([0.0, 0.0, 1.2207, 0.0, 0.0, 0.0])  # joint 3 upper is 1.22173
-    q = limit_joint_step(np.array([0, 0, 2.0, 0, 0, 0]), near_limit, max_step=0.004)
-    assert q[2] == pytest.approx(1.22173)
-    for bad in (np.array([0, 0, math.nan, 0, 0, 0]), np.full(6, math.inf), np.zeros(5)):
-        with pytest.raises(InvalidJointTarget):
-            limit_joint_step(bad, base, max_step=0.004)

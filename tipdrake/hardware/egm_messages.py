@@ -21,6 +21,10 @@ from tipdrake.hardware import egm_pb2
 from tipdrake.hardware.irb120_limits import NUM_JOINTS
 
 _MEASURED_FORCE_FIELD = 9  # EgmRobot.measuredForce
+# States the PC's safety check reads, so a message must carry them. rapidExecState is not
+# among them: controllers report it UNDEFINED after restarts (egm.md), so its absence reads
+# as UNDEFINED, which counts as running.
+_REQUIRED_STATES = ("motorState", "mciState")
 
 
 class MessageType(enum.IntEnum):
@@ -80,12 +84,16 @@ class RobotFeedback:
     rapid_state: RapidState
     mci_convergence_met: bool | None
     measured_force: MeasuredForce | None
+    # Required states the message lacks (their fields then read UNDEFINED): a protocol
+    # fault, not "motors off", since the robot said nothing about its motors.
+    missing_states: tuple[str, ...] = ()
 
     @property
     def egm_active(self) -> bool:
         """Motors on, MCI running, RAPID running (UNDEFINED counts as running: egm.md)."""
         return (
-            self.motor_state == MotorState.ON
+            not self.missing_states
+            and self.motor_state == MotorState.ON
             and self.mci_state == MciState.RUNNING
             and self.rapid_state in (RapidState.RUNNING, RapidState.UNDEFINED)
         )
@@ -204,7 +212,9 @@ def decode_robot_message(data: bytes) -> RobotFeedback:
     """Parse an EgmRobot datagram.
 
     Raises EgmDecodeError if it does not parse or lacks 6 finite feedback joints, and
-    WrongMessageType unless header.mtype is MSGTYPE_DATA (what the controller sends).
+    WrongMessageType unless header.mtype is MSGTYPE_DATA (what the controller sends). A
+    message that parses but lacks motorState or mciState (a truncated datagram can) is
+    returned with `missing_states` naming them, so the receiver can fault on it.
     """
     msg = egm_pb2.EgmRobot()
     try:
@@ -236,6 +246,7 @@ def decode_robot_message(data: bytes) -> RobotFeedback:
         rapid_state=RapidState(msg.rapidExecState.state),
         mci_convergence_met=(msg.mciConvergenceMet if msg.HasField("mciConvergenceMet") else None),
         measured_force=measured_force,
+        missing_states=tuple(name for name in _REQUIRED_STATES if not msg.HasField(name)),
     )
 
 

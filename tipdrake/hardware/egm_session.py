@@ -7,11 +7,16 @@ this end is where safety lives:
 - it answers each fresh robot message at once, from its own thread, with the newest
   joint target the caller set (so the reply latency does not depend on the caller's loop);
 - it drains the socket and uses only the newest message (stale ones pile up otherwise);
-- every target sent is finite, inside the IRB120 limits and within `max_step_rad` of the
-  previous one (joint_command.py); a NaN/inf target is refused;
-- on a comm timeout, a robot state that is not "EGM active", a robot session restart or a
-  refused target it latches a fault: from then on it commands the robot's own feedback
-  position with zero speed (no motion) until `clear_fault()`, and reports why.
+- every command sent is finite, inside the IRB120 limits, within `max_step_rad` of the
+  previous one and ramped: its step changes by at most `max_accel_rad_s2` (per reply, at
+  the nominal `cycle_s`) from one reply to the next (joint_command.py); a NaN/inf target
+  is refused;
+- on a comm timeout, a robot state that is not "EGM active", a message without a state the
+  check needs, a robot session restart or a refused target it latches a fault: from then
+  on the command brakes from where it was, within the same limits, to rest and stays there
+  with zero speed until `clear_fault()`, and the fault is reported with why. It never
+  jumps to the robot's measured position: the robot may lag the command by degrees, and
+  the step limit binds what the robot is sent, not where it is.
 
 Sockets and threads, but no Drake: EgmRobotInterface wraps this in a LeafSystem.
 """
@@ -21,6 +26,7 @@ import select
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,7 +43,9 @@ from tipdrake.hardware.egm_messages import (
 )
 from tipdrake.hardware.joint_command import (
     InvalidJointTarget,
-    limit_joint_step,
+    RampLimits,
+    brake_joint_command,
+    ramp_joint_command,
     validate_joint_target,
 )
 from tipdrake.hardware.sequence import Arrival, SequenceCounts, SequenceTracker
@@ -54,6 +62,7 @@ class EgmFault(enum.Enum):
     RAPID_STOPPED = "rapid_stopped"  # rapidExecState is RAPID_STOPPED
     SESSION_RESTART = "session_restart"  # robot seqno went back to 0 mid-session
     INVALID_TARGET = "invalid_target"  # the caller asked for a NaN/inf or mis-sized target
+    PROTOCOL = "protocol"  # a robot message without a state the safety check needs
 
 
 class EgmTimeoutError(TimeoutError):
@@ -69,7 +78,15 @@ class EgmSessionConfig:
     comm_timeout_s: float = 0.1  # fault when no fresh robot message for this long
     first_message_timeout_s: float = 5.0  # how long start-up waits for the robot
     max_step_rad: float = 0.004  # per reply and joint (1 rad/s at 250 Hz)
+    # Per joint. 10 rad/s^2: above every joint acceleration the experiment's trajectories
+    # ask for, so the ramp follows them, while the 1 rad/s of the step limit takes 0.1 s to
+    # reach and a stop from it 0.05 rad (v^2 / 2a).
+    max_accel_rad_s2: float = 10.0
+    cycle_s: float = 0.004  # the robot's EGM cycle (one reply each): rad/s -> rad per reply
     velocity_filter_tau_s: float = 0.01  # first-order filter on the differenced feedback
+
+    def ramp_limits(self) -> RampLimits:
+        return RampLimits(self.max_step_rad, self.max_accel_rad_s2, self.cycle_s)
 
 
 @dataclass
@@ -95,8 +112,19 @@ class EgmStatus:
     counters: EgmCounters = field(default_factory=EgmCounters)
     sequence: SequenceCounts = field(default_factory=SequenceCounts)
 
+    @property
+    def fault_text(self) -> str:
+        """The one-line report of a fault, `EGM fault <code>: <why>` ("" when healthy): the
+        code alone does not tell an operator what to fix, so every report carries the why."""
+        if self.fault == EgmFault.NONE:
+            return ""
+        return f"EGM fault {self.fault.value}: {self.fault_message}"
+
 
 def _state_fault(feedback: RobotFeedback) -> tuple[EgmFault, str]:
+    if feedback.missing_states:
+        missing = " and ".join(feedback.missing_states)
+        return EgmFault.PROTOCOL, f"robot message without {missing}"
     if feedback.motor_state != MotorState.ON:
         return EgmFault.MOTORS_OFF, f"robot motors {feedback.motor_state.name}"
     if feedback.mci_state != MciState.RUNNING:
@@ -108,10 +136,18 @@ def _state_fault(feedback: RobotFeedback) -> tuple[EgmFault, str]:
 
 class EgmSession:
     """UDP server for one robot. Use `start()` for the background reply thread, or call
-    `poll()` yourself (tests, benchmarks); never both."""
+    `poll()` yourself (tests, benchmarks); never both.
 
-    def __init__(self, config: EgmSessionConfig | None = None):
+    `clock` (monotonic seconds) times the robot's messages for the comm timeout and the
+    status; a test that drives `poll()` can pass its own to make a timeout deterministic.
+    """
+
+    def __init__(
+        self, config: EgmSessionConfig | None = None, clock: Callable[[], float] = time.monotonic
+    ):
         self.config = config or EgmSessionConfig()
+        self._limits = self.config.ramp_limits()
+        self._clock = clock
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.bind((self.config.address, self.config.port))
@@ -125,7 +161,7 @@ class EgmSession:
         self._new_feedback = threading.Condition(self._lock)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
-        self._t0 = time.monotonic()
+        self._t0 = clock()
         self._sequence = SequenceTracker(treat_zero_as_restart=True)
         self._counters = EgmCounters()
         self._feedback: RobotFeedback | None = None
@@ -134,6 +170,7 @@ class EgmSession:
         self._velocity = np.zeros(6)
         self._target: np.ndarray | None = None
         self._last_sent: np.ndarray | None = None
+        self._last_step = np.zeros(6)  # rad per reply: the command's velocity
         self._reply_seqno = 0
         self._fault = EgmFault.NONE
         self._fault_message = ""
@@ -211,7 +248,7 @@ class EgmSession:
         with self._lock:
             age = None
             if self._feedback_rx_time is not None:
-                age = time.monotonic() - self._feedback_rx_time
+                age = self._clock() - self._feedback_rx_time
             return EgmStatus(
                 fault=self._fault,
                 fault_message=self._fault_message,
@@ -245,17 +282,28 @@ class EgmSession:
                 self.poll(min(remaining, 0.05))
 
     def clear_fault(self) -> bool:
-        """Resume commanding after a fault, from the robot's current position, if the
-        robot is streaming and active again. Returns whether the fault was cleared."""
+        """Resume after a fault from the held command, never from the feedback: the
+        command stays continuous (its value and its step), and until the caller sets a new
+        target the hold goes on. Returns whether the fault was cleared.
+
+        It clears only when the robot streams, is EGM-active again and every measured joint
+        is within `max_step_rad` of the held command. A robot that sits elsewhere (its
+        motors went off behind the command, a restart moved it) would otherwise close that
+        gap on its own servo, a motion no one planned, just as resuming "from the feedback"
+        would make the command jump to it. An active robot converges to the hold by itself;
+        then the gap is no larger than one ordinary step and resuming is safe.
+        """
         with self._lock:
             fresh = (
                 self._feedback_rx_time is not None
-                and time.monotonic() - self._feedback_rx_time < self.config.comm_timeout_s
+                and self._clock() - self._feedback_rx_time < self.config.comm_timeout_s
             )
             if not fresh or self._feedback is None or not self._feedback.egm_active:
                 return False
+            held = self._feedback.q if self._last_sent is None else self._last_sent
+            if np.max(np.abs(self._feedback.q - held)) > self.config.max_step_rad:
+                return False
             self._fault, self._fault_message = EgmFault.NONE, ""
-            self._last_sent = None  # the next step starts from the feedback
             self._target = None
             return True
 
@@ -293,7 +341,7 @@ class EgmSession:
                 break
             except OSError:
                 break  # e.g. ICMP port unreachable reported on Windows/Linux; nothing to read
-            rx_time = time.monotonic()
+            rx_time = self._clock()
             with self._lock:
                 self._counters.datagrams += 1
                 try:
@@ -319,24 +367,35 @@ class EgmSession:
         with self._lock:
             self._update_velocity(feedback)
             first = self._feedback is None
+            if not first and rx_time - self._feedback_rx_time > self.config.comm_timeout_s:
+                # The robot reused our last command for the whole gap, so its reference is
+                # at rest there: going on at the old step would restart a motion.
+                self._last_step = np.zeros_like(self._last_step)
             self._feedback, self._feedback_rx_time = feedback, rx_time
             self._robot_address = address
             fault, message = _state_fault(feedback)
             if fault != EgmFault.NONE:
                 self._latch(fault, message)
-            if self._fault != EgmFault.NONE:
-                q_cmd = feedback.q  # hold: command where the robot is, zero speed
-                self._last_sent = None
-            else:
-                base = feedback.q if self._last_sent is None else self._last_sent
-                target = base if self._target is None else self._target
-                q_cmd = limit_joint_step(target, base, self.config.max_step_rad)
-                self._last_sent = q_cmd
+            q_cmd = self._next_command(feedback)
             self._reply_seqno += 1
             tm_ms = int((rx_time - self._t0) * 1000.0)
             if first:
                 self._new_feedback.notify_all()
             return encode_sensor_message(self._reply_seqno, tm_ms, q_cmd)
+
+    def _next_command(self, feedback: RobotFeedback) -> np.ndarray:
+        """Ramp towards the target; brake to rest (and stay) on a fault or without one.
+        Lock held. The first command starts from the robot's own position, at rest:
+        nothing was sent before, so there is no command to continue from."""
+        if self._last_sent is None:
+            self._last_sent, self._last_step = feedback.q, np.zeros(len(feedback.q))
+        if self._fault != EgmFault.NONE or self._target is None:
+            q_cmd = brake_joint_command(self._last_sent, self._last_step, self._limits)
+        else:
+            q_cmd = ramp_joint_command(self._last_sent, self._last_step, self._target, self._limits)
+        self._last_step = q_cmd - self._last_sent
+        self._last_sent = q_cmd
+        return q_cmd
 
     def _update_velocity(self, feedback: RobotFeedback) -> None:
         previous = self._feedback
@@ -356,7 +415,7 @@ class EgmSession:
         with self._lock:
             if self._feedback_rx_time is None or self._fault != EgmFault.NONE:
                 return
-            age = time.monotonic() - self._feedback_rx_time
+            age = self._clock() - self._feedback_rx_time
             if age > self.config.comm_timeout_s:
                 self._velocity = np.zeros(6)
                 self._latch(
