@@ -111,6 +111,38 @@ def test_nan_target_is_refused_and_latches_hold(session):
     assert all(np.all(np.isfinite(q)) for _, q in emulator.received_commands)
 
 
+def wait_until(predicate, timeout_s: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.002)
+    return predicate()
+
+
+def test_bring_to_rest_brakes_a_moving_command_within_the_limits(session):
+    emulator = EgmRobotEmulator(EgmEmulatorConfig(port=session.local_address[1], q0=list(Q0)))
+    session.start()
+    emulator.start()
+    try:
+        session.wait_for_first_message(2.0)
+        session.set_target(Q0 + 1.0)
+        assert wait_until(lambda: len(emulator.received_commands) > 40)
+        assert session.bring_to_rest(2.0) is True
+        stopped = len(emulator.received_commands)
+        held = session.last_command()
+        assert wait_until(lambda: len(emulator.received_commands) > stopped + 10)
+    finally:
+        emulator.stop()
+    commands = np.array([q for _, q in emulator.received_commands])
+    steps = np.diff(commands, axis=0)
+    assert np.abs(steps[: stopped - 5]).max() > 10 * STEP_CHANGE  # it was moving fast
+    assert np.abs(steps).max() <= MAX_STEP + TOL
+    assert np.abs(np.diff(steps, axis=0)).max() <= STEP_CHANGE + TOL
+    rest = np.flatnonzero(np.all(commands == held, axis=1))[0]
+    np.testing.assert_array_equal(commands[rest:], np.broadcast_to(held, commands[rest:].shape))
+    assert len(commands) - rest > 10  # and it stayed there
+    assert np.all(held < Q0 + 1.0)  # stopped short of the target
+
+
 def test_first_message_timeout_is_a_clear_error(session):
     with pytest.raises(EgmTimeoutError, match="no message from the robot"):
         session.wait_for_first_message(0.05)

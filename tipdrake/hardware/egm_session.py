@@ -189,6 +189,28 @@ class EgmSession:
         self._thread = threading.Thread(target=self._run, name="egm-session", daemon=True)
         self._thread.start()
 
+    def bring_to_rest(self, timeout_s: float = 1.0) -> bool:
+        """Drop the target, so the command brakes to rest, and wait until a reply has
+        commanded rest, the robot stops streaming, or `timeout_s`. Returns whether the
+        command is at rest (False at once without the reply thread).
+
+        Call it before close() whenever the command may be moving: the robot reuses the
+        last reply it got, so a port closed mid-motion stops its reference dead, the jump
+        the ramp exists to avoid."""
+        deadline = time.monotonic() + timeout_s
+        with self._lock:
+            self._target = None
+            while not self._at_rest():
+                remaining = deadline - time.monotonic()
+                silent = (
+                    self._feedback_rx_time is None
+                    or self._clock() - self._feedback_rx_time > self.config.comm_timeout_s
+                )
+                if remaining <= 0 or self._thread is None or silent:
+                    return False
+                self._new_feedback.wait(min(remaining, self.config.comm_timeout_s))
+            return True
+
     def close(self) -> None:
         """Stop the thread and release the port. The robot then sees no answers and, after
         its CommTimeout, stops with error 41822: RAPID's EGMStop ends the run."""
@@ -366,8 +388,8 @@ class EgmSession:
         """Update state from the newest robot message and build the reply."""
         with self._lock:
             self._update_velocity(feedback)
-            first = self._feedback is None
-            if not first and rx_time - self._feedback_rx_time > self.config.comm_timeout_s:
+            previous = self._feedback_rx_time
+            if previous is not None and rx_time - previous > self.config.comm_timeout_s:
                 # The robot reused our last command for the whole gap, so its reference is
                 # at rest there: going on at the old step would restart a motion.
                 self._last_step = np.zeros_like(self._last_step)
@@ -379,8 +401,7 @@ class EgmSession:
             q_cmd = self._next_command(feedback)
             self._reply_seqno += 1
             tm_ms = int((rx_time - self._t0) * 1000.0)
-            if first:
-                self._new_feedback.notify_all()
+            self._new_feedback.notify_all()
             return encode_sensor_message(self._reply_seqno, tm_ms, q_cmd)
 
     def _next_command(self, feedback: RobotFeedback) -> np.ndarray:
@@ -396,6 +417,10 @@ class EgmSession:
         self._last_step = q_cmd - self._last_sent
         self._last_sent = q_cmd
         return q_cmd
+
+    def _at_rest(self) -> bool:
+        """Lock held. Nothing commanded yet, or the last reply did not move the command."""
+        return self._last_sent is None or not np.any(self._last_step)
 
     def _update_velocity(self, feedback: RobotFeedback) -> None:
         previous = self._feedback

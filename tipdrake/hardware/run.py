@@ -11,18 +11,19 @@ Why the run is shaped like this:
   streaming, its motors are on, MCI and RAPID run, no EGM fault; the Net F/T record is fresh
   and healthy; the tilt is fresh and the tag visible; the measured joints are within
   q0_tolerance of the scenario's q0. Until the first AdvanceTo the session only answers the
-  robot with its own feedback position, so a refused check has commanded no motion. The first
-  failed check is the one-line reason.
+  robot with the position of its first message, at rest, so a refused check has commanded no
+  motion. The first failed check is the one-line reason.
 - The integrator of differential IK and the command filters start from the MEASURED joints,
   not from q0, so the first command is where the arm is (the controller's start pose is
   q0's, within the tolerance, and is reached during the controller's still settle phase).
 - Every fault ends the run stopped and reported: an EGM fault ends the simulation (the
-  session then holds the robot at its feedback); a Net F/T stream that stays stale, or a
+  session then brakes the command to rest and holds it); a Net F/T stream that stays stale, or a
   tilt that is not fresh when the approach begins, is stopped by a watchdog (a Simulator
   monitor) unless the controller is already retracting, which is safe blind; the safety
   monitor's own rules abort into a retract as in simulation; any exception stops the
-  simulation. In every case the station is shut down in a `finally` (Net F/T stream stopped,
-  EGM port closed: the robot times out and RAPID runs EGMStop).
+  simulation. In every case the station is shut down in a `finally` (the EGM command braked
+  to rest, Net F/T stream stopped, EGM port closed: the robot times out and RAPID runs
+  EGMStop).
 - The log and the estimate are collected as in simulation, but without ground truth: the
   sidecar carries a truth only when the scenario states one (`truth:`), and the maximum
   tilt reported is the measured one.

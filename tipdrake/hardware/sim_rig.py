@@ -20,10 +20,10 @@ Why it is built this way:
   estimator's force filter unaveraged and look like a touch.
 - The IRB120's servo leaves no steady-state error: at rest its feedback equals its
   reference. The station's in-plant PD does not: the tool's weight sags the wrist by up to
-  ~2e-4 rad. EgmSession holds the robot at its feedback position, so a sagging rig would
-  step back and forth by the sag at every hold and release, a jolt that shows up in the F/T
-  reading (and lands in the PC's tare). The rig therefore measures the sag at q0 while
-  settling and adds it to every reference.
+  ~2e-4 rad. EgmSession's first command is the robot's feedback position, so a sagging rig
+  would be sent its own sag and step down by it, a jolt that shows up in the F/T reading
+  (and lands in the PC's tare). The rig therefore measures the sag at q0 while settling and
+  adds it to every reference.
 - Two locks: one serialises the simulator; the other guards the latest published reading,
   so the Net F/T thread (500 Hz) never waits for a simulation step to finish.
 - Real time is the caller's job (the emulator's cycle timer); the rig records how long each

@@ -5,9 +5,10 @@ input `irb120.position`, `ft_sensor.tare`; outputs `irb120.position_measured`,
 `irb120.velocity_estimated`, `ft_sensor.wrench`, plus hardware-only `irb120.egm_fault` and
 `ft_sensor.stale` for a safety monitor. The camera (`camera0.rgb_image`) is added by whoever
 owns the camera source. Building the diagram opens the EGM port and starts answering the
-robot (holding its position until a target arrives); Simulator initialization then waits for
-the robot's first message and starts the Net F/T stream. Call ShutdownHardwareStation when
-done so the port is released and the sensor stream stopped.
+robot (holding it where its first message found it until a target arrives); Simulator
+initialization then waits for the robot's first message and starts the Net F/T stream. Call
+ShutdownHardwareStation when done so the arm is brought to rest, the port released and the
+sensor stream stopped.
 """
 
 from dataclasses import dataclass, field
@@ -60,9 +61,14 @@ def MakeHardwareStation(config: HardwareStationConfig) -> Diagram:
 
 
 def ShutdownHardwareStation(diagram: Diagram) -> None:
-    """Stop the Net F/T stream and close the EGM port (the robot then times out and RAPID
-    runs EGMStop). Safe to call twice."""
+    """Brake the EGM command to rest, stop the Net F/T stream and close the EGM port (the
+    robot then times out and RAPID runs EGMStop). Safe to call twice.
+
+    The brake comes first because a run can end mid-motion (a watchdog, an error, an EGM
+    fault): the robot keeps the last reply it got, so closing at once would stop its
+    reference dead instead of ramping it down."""
     sensor = diagram.GetSubsystemByName(NETFT_SYSTEM_NAME)
     robot = diagram.GetSubsystemByName(EGM_SYSTEM_NAME)
+    robot.session.bring_to_rest()
     sensor.driver.stop()
     robot.session.close()
