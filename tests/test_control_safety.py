@@ -18,6 +18,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from tipdrake.control.safety_envelope import EnvelopeConfig, eta_floor, watchdog_margin
 from tipdrake.control.safety_rules import FaultCode, SafetyConfig, SafetyRules
 from tipdrake.mechanics import PivotGeometry
 from tipdrake.noise import TiltNoiseConfig
@@ -115,8 +116,14 @@ def test_nominal_trial_at_eta_0_1_raises_no_fault(name):
     assert rules.state.slip < 0.9 * SafetyConfig().slip_distance
 
 
-def test_fast_noisy_nominal_push_raises_no_fault():
-    rules, first, _ = _run(_nominal("box", seed=5, speed=0.02, tilt_sd_deg=0.4))
+def test_fast_noisy_nominal_push_at_the_envelopes_eta_raises_no_fault():
+    # At 20 mm/s the stop alone takes 1.4 deg of the box's tilt: eta 0.1 (a 1.7 deg gap)
+    # is below the floor, which the online estimator would raise it to.
+    box = OBJECTS["box"]
+    floor = eta_floor(box.theta_star, 0.02, 1.0 / box.push_height, EnvelopeConfig(), 0.0, 0.05)
+    assert floor > 0.1
+    eta = round(floor + 0.005, 3)
+    rules, first, _ = _run(_nominal("box", seed=5, speed=0.02, tilt_sd_deg=0.4, eta=eta))
     assert first is None, rules.reason
 
 
@@ -153,25 +160,35 @@ def test_theta_star_margin_fires_when_the_prediction_comes_close():
     seq = _copy(_nominal("box"))
     k = _in_push(seq, 0.5)
     theta_k = seq["theta"][k]
-    seq["theta_star"][k:] = theta_k + math.radians(0.4)  # within the 0.5 deg margin
+    seq["theta_star"][k:] = theta_k + math.radians(0.4)  # within the 0.3 deg base margin + ...
     rules, first, outputs = _run(seq)
     assert first == k
     _assert_latched(outputs, first, FaultCode.THETA_STAR_MARGIN)
-    assert rules.reason == (
-        f"tilt {math.degrees(theta_k):.1f} deg within 0.5 deg of the predicted toppling angle "
-        f"{math.degrees(theta_k) + 0.4:.1f} deg"
+    assert rules.reason.startswith(f"tilt {math.degrees(theta_k):.1f} deg within ")
+    assert rules.reason.endswith(
+        f"deg of the predicted toppling angle {math.degrees(theta_k) + 0.4:.1f} deg "
+        f"(margin at {1e3 * rules.state.speed:.1f} mm/s)"
     )
 
 
 def test_theta_star_margin_stops_a_push_whose_trigger_would_fire_at_theta_star():
     # eta = 0.02: the force trigger would only act ~0.3 deg short of theta*.
     seq = _nominal("monitor", eta=0.02)
-    margin = SafetyConfig().theta_margin
     theta_star = OBJECTS["monitor"].theta_star
     rules, first, _ = _run(seq)
     assert rules.fault == FaultCode.THETA_STAR_MARGIN
+    z = seq["p_fingertip"][first, 2] - seq["geometry"].pivot_point[2]
+    margin = watchdog_margin(
+        theta_star, rules.state.speed, 1.0 / z, SafetyConfig().envelope, seq["theta_age"][first]
+    )
     assert seq["theta"][first] > theta_star - margin >= seq["theta"][:first].max()
     assert seq["phase"][first] == 2.0  # before the trigger's retract
+    # The margin covers the base, the prediction's 2 SDs and the stop at the push's speed
+    # (5 mm/s at a 0.475 m lever: about 0.1 deg).
+    env = SafetyConfig().envelope
+    fixed = env.theta_margin + env.prediction_sds * env.theta_star_rel_sd * theta_star
+    assert fixed + math.radians(0.05) < margin < fixed + math.radians(0.2)
+    assert rules.state.speed == pytest.approx(0.005, rel=0.05)
 
 
 def test_slip_fires_when_the_object_slides_during_the_push():
@@ -297,9 +314,12 @@ def test_no_prediction_and_unarmed_nan_are_not_faults():
 
 def test_config_loads_from_yaml_and_is_validated():
     config = yaml_load_typed(
-        schema=SafetyConfig, data="force_cap: 20.0\ntheta_margin: 0.01\n", defaults=SafetyConfig()
+        schema=SafetyConfig,
+        data="force_cap: 20.0\nenvelope:\n  theta_margin: 0.01\n",
+        defaults=SafetyConfig(),
     )
-    assert config.force_cap == 20.0 and config.theta_margin == 0.01
+    assert config.force_cap == 20.0 and config.envelope.theta_margin == 0.01
+    assert config.envelope.decel == SafetyConfig().envelope.decel
     assert config.stale_tilt_s == SafetyConfig().stale_tilt_s
     with pytest.raises(ValueError, match="force_cap"):
         SafetyRules(SafetyConfig(force_cap=0.0), GEOMETRY, U)

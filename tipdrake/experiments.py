@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,10 +39,11 @@ from pydrake.systems.primitives import (
 
 from tipdrake.control.mpc_speed import SpeedLimits
 from tipdrake.control.push_logic import Phase, PushConfig
+from tipdrake.control.safety_envelope import MAX_ETA_FLOOR, EnvelopeConfig, eta_floor
 from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.estimation.estimate import Estimate, estimate
 from tipdrake.estimation.online import OnlineConfig
-from tipdrake.mechanics import OnsetVerdict, PivotGeometry, onset_verdict
+from tipdrake.mechanics import STANDARD_GRAVITY, OnsetVerdict, PivotGeometry, onset_verdict
 from tipdrake.noise import TiltNoiseConfig, WrenchNoiseConfig
 from tipdrake.station import (
     FINGERTIP_RADIUS,
@@ -187,6 +189,57 @@ def check_feasibility(config: TrialConfig) -> OnsetVerdict:
     )
 
 
+@dataclass(frozen=True)
+class EtaVerdict:
+    """eta as the trial will run it: the requested one, or the envelope's floor above it."""
+
+    eta: float
+    floor: float
+    note: str = ""  # set when eta was raised
+    refused: str = ""  # set when no eta is safe for this object at this speed
+
+
+def check_eta(config: TrialConfig) -> EtaVerdict:
+    """The smallest eta the theta* watchdog can guarantee for this object and speed, before
+    anything moves (tipdrake.control.safety_envelope.eta_floor on the object's own theta*,
+    the speed the trigger is met at, the tilt's age and the F/T noise). A simulated object's
+    theta* is known from its model; on a real rig only the online floor can act."""
+    scenario = ResolveScenario(config.scenario)
+    setup = GetTippingSetup(scenario)
+    envelope = _envelope(config)
+    lever = float(setup.push_height - setup.pivot_point_W[2])
+    speed = config.limits.v_min if config.controller == "mpc" else PushConfig().speed
+    tilt_age = config.tilt_noise.latency_s + 1.0 / config.tilt_noise.rate_hz
+    rate = scenario.ft_sensor.rate_hz
+    alpha = 1.0 - math.exp(-1.0 / (rate * OnlineConfig().force_tau_s))
+    noise = scenario.ft_sensor.noise.force_sd * math.sqrt(alpha / (2.0 - alpha))
+    f_max = setup.mass * STANDARD_GRAVITY * setup.d / lever
+    floor = eta_floor(setup.theta_star, speed, 1.0 / lever, envelope, noise / f_max, tilt_age)
+    if floor > MAX_ETA_FLOOR:
+        return EtaVerdict(
+            config.eta,
+            floor,
+            refused=f"no eta up to {MAX_ETA_FLOOR:g} leaves the theta* watchdog room to stop "
+            f"{setup.name} (theta* {math.degrees(setup.theta_star):.1f} deg) at "
+            f"{1e3 * speed:.1f} mm/s",
+        )
+    if config.eta >= floor:
+        return EtaVerdict(config.eta, floor)
+    note = (
+        f"eta {config.eta:g} raised to {floor:.3f}, the smallest the theta* watchdog can "
+        f"guarantee for {setup.name} (theta* {math.degrees(setup.theta_star):.1f} deg) at "
+        f"{1e3 * speed:.1f} mm/s"
+    )
+    return EtaVerdict(floor, floor, note=note)
+
+
+def _envelope(config: TrialConfig) -> EnvelopeConfig:
+    """The safety envelope with the controller's own reaction time and braking."""
+    return dataclasses.replace(
+        config.safety.envelope, latency_s=config.limits.latency_s, decel=config.limits.a_max
+    )
+
+
 def AddExperimentSystems(
     builder: DiagramBuilder,
     station,
@@ -209,8 +262,11 @@ def AddExperimentSystems(
     )
     builder.Connect(station.GetOutputPort("irb120.position_measured"), kin.get_input_port())
 
+    envelope = _envelope(config)
     online = config.online or OnlineConfig()
-    online = dataclasses.replace(online, eta=config.eta, friction_arm=FINGERTIP_RADIUS)
+    online = dataclasses.replace(
+        online, eta=config.eta, friction_arm=FINGERTIP_RADIUS, envelope=envelope
+    )
     est = builder.AddNamedSystem(
         "estimator",
         OnlineTipEstimator(
@@ -259,7 +315,12 @@ def AddExperimentSystems(
     builder.Connect(ctrl.GetOutputPort("phase"), est.GetInputPort("phase"))
 
     safety = builder.AddNamedSystem(
-        "safety", SafetyMonitor(config.safety, geometry, period_s=1.0 / scenario.ft_sensor.rate_hz)
+        "safety",
+        SafetyMonitor(
+            dataclasses.replace(config.safety, envelope=envelope),
+            geometry,
+            period_s=1.0 / scenario.ft_sensor.rate_hz,
+        ),
     )
     builder.Connect(wrench, safety.GetInputPort("ft_sensor.wrench"))
     builder.Connect(tilt.GetOutputPort("theta"), safety.GetInputPort("theta"))

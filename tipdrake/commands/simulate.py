@@ -91,29 +91,39 @@ def _scenario(args):
 
 
 def run(args: argparse.Namespace) -> int:
-    if not 0.0 < args.eta < 1.0:
-        raise UsageError(f"--eta {args.eta}: must be between 0 and 1 (exclusive)")
-    out_dir = prepare_output_dir(args.out) if args.out else None
+    from tipdrake.control.safety_envelope import validate_eta
 
-    from tipdrake.experiments import TrialConfig, check_feasibility, run_trial
+    try:
+        eta = validate_eta(args.eta, "--eta")
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+    from tipdrake.experiments import TrialConfig, check_eta, check_feasibility, run_trial
     from tipdrake.report import simulate_table
 
     scenario = _scenario(args)
     config = TrialConfig(
         scenario=scenario,
-        eta=args.eta,
+        eta=eta,
         controller=args.controller,
         tilt=args.tilt,
         seed=args.seed,
     )
     verdict = check_feasibility(config)
-    if not verdict.feasible:
-        reason = f"not attempted: {verdict.reason}"
+    eta_verdict = check_eta(config)
+    refusal = verdict.reason if not verdict.feasible else eta_verdict.refused
+    if refusal:
+        reason = f"not attempted: {refusal}"
         if args.json:
             print(json.dumps({"status": "refused", "reason": reason}, indent=2))
         else:
             print(f"status: REFUSED — {reason}")
         return 1
+    if eta_verdict.note:
+        print(f"note: {eta_verdict.note}", file=sys.stderr)
+        config.eta = eta_verdict.eta
+    # Created once the inputs are known good, so a refused or bad run leaves no directory.
+    out_dir = prepare_output_dir(args.out) if args.out else None
 
     meshcat = None
     if args.meshcat or out_dir is not None:
@@ -129,7 +139,11 @@ def run(args: argparse.Namespace) -> int:
     if out_dir is not None:
         _write_outputs(out_dir, result, trial_diagram, meshcat)
     if args.json:
-        print(json.dumps(result.to_json(), indent=2))
+        out = result.to_json()
+        if eta_verdict.note:
+            out["eta_requested"] = eta
+            out["notes"] = [eta_verdict.note, *out.get("notes", [])]
+        print(json.dumps(out, indent=2))
     else:
         print(simulate_table(result, config))
         if out_dir is not None:

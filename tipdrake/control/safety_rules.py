@@ -12,8 +12,10 @@ safe blind: it moves away from the object).
 
 - FORCE_CAP: |force| of the wrench above config.force_cap.
 - THETA_LIMIT: |theta| above the absolute cap config.theta_limit.
-- THETA_STAR_MARGIN: theta above the estimator's predicted toppling angle less
-  config.theta_margin, once a prediction exists (theta_star NaN means none yet).
+- THETA_STAR_MARGIN: theta above the estimator's predicted toppling angle less the
+  envelope's margin at the fingertip's current speed (safety_envelope.watchdog_margin: a
+  base margin, the prediction's uncertainty and the tilt gained while stopping), once a
+  prediction exists (theta_star NaN means none yet).
 - SLIP: the fingertip advanced along the push further than the tilt explains. For a rigid
   face tipping about a fixed pivot, the ball centre at (x, z) in the pivot frame {O} keeps
   z sin(theta) - x cos(theta) constant (the face's distance from the pivot plus the ball
@@ -42,10 +44,11 @@ annotations as real types.
 
 import enum
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from tipdrake.control.safety_envelope import EnvelopeConfig, watchdog_margin
 from tipdrake.mechanics import PivotGeometry
 
 PUSH_PHASE = 2  # PushRetractController's `phase` output while pushing
@@ -54,21 +57,20 @@ RETRACT_PHASE = 3  # ... while retracting on the estimator's trigger
 # shows in the tared wrench as a spike (4.9 N for ~6 ms in a scripted station push) that a
 # force-threshold contact flag may take for a touch while the finger is still 10 mm away.
 CONTACT_SETTLE_S = 0.05
+SPEED_FILTER_S = 0.02  # s, low-pass of the fingertip's differenced speed along the push
 
 
 @dataclass
 class SafetyConfig:
     """Limits of the safety rules, SI units (angles in rad).
 
-    theta_margin must be smaller than how close a nominal trial comes to theta*: at
-    eta = 0.1 the paper's objects end 1.1-1.7 deg short of it (synthetic trials, tag noise
-    0.2 deg; 0.6 deg at 0.4 deg noise), so 2 deg would refuse every eta = 0.1 trial. It must
-    also cover the overshoot after an abort (tilt latency ~0.05 s times the tipping rate:
-    ~0.06 deg at 5 mm/s) and the error of the predicted theta* (~0.1 deg late in the push).
+    The theta* watchdog's margin is the envelope's (safety_envelope.watchdog_margin). A
+    nominal trial's trigger must come before it, or the watchdog refuses good trials: the
+    eta floor (safety_envelope.eta_floor) raises any eta whose trigger would come later.
     """
 
     force_cap: float = 30.0  # N, |force| of the wrench
-    theta_margin: float = math.radians(0.5)  # rad, abort at theta > theta_star_pred - margin
+    envelope: EnvelopeConfig = field(default_factory=EnvelopeConfig)
     theta_limit: float = math.radians(35.0)  # rad, absolute cap on |theta|
     slip_distance: float = 0.004  # m, advance along the push beyond what the tilt explains
     slip_filter_s: float = 0.3  # s, time constant of the low-pass on the slip measure
@@ -105,6 +107,9 @@ class SafetyState:
     anchor: float = math.nan  # z sin(theta) - x cos(theta) of the ball centre at contact
     slip: float = math.nan  # m, filtered slip measure along the push
     t_slip: float = math.nan
+    x_prev: float = math.nan  # fingertip along the push at the previous sample, m
+    t_prev: float = math.nan
+    speed: float = 0.0  # m/s, the fingertip's filtered speed along the push
 
     def __deepcopy__(self, memo) -> "SafetyState":
         # Immutable, so the copy Drake makes of abstract state on every update can be the
@@ -120,9 +125,10 @@ class SafetyRules:
         for name in ("force_cap", "theta_limit", "slip_distance", "stale_wrench_s"):
             if not getattr(config, name) > 0:
                 raise ValueError(f"SafetyConfig.{name} must be positive")
-        for name in ("theta_margin", "slip_filter_s", "stale_tilt_s"):
+        for name in ("slip_filter_s", "stale_tilt_s"):
             if not getattr(config, name) >= 0:
                 raise ValueError(f"SafetyConfig.{name} must be non-negative")
+        config.envelope.validate()
         u = np.asarray(push_direction, dtype=float).reshape(3)
         norm = float(np.linalg.norm(u))
         if not math.isfinite(norm) or norm < 1e-9:
@@ -230,14 +236,19 @@ class SafetyRules:
                 f"tilt {math.degrees(theta):.1f} deg beyond the absolute limit "
                 f"{math.degrees(cfg.theta_limit):.1f} deg",
             )
-        if math.isfinite(theta_star) and theta > theta_star - cfg.theta_margin:
-            return self._latch(
-                state,
-                t,
-                FaultCode.THETA_STAR_MARGIN,
-                f"tilt {math.degrees(theta):.1f} deg within {math.degrees(cfg.theta_margin):.1f}"
-                f" deg of the predicted toppling angle {math.degrees(theta_star):.1f} deg",
-            )
+        if math.isfinite(theta_star):
+            _, z = _xz(self.geometry, p)
+            dtheta_dx = 1.0 / max(z, 1e-3)
+            margin = watchdog_margin(theta_star, state.speed, dtheta_dx, cfg.envelope, theta_age)
+            if theta > theta_star - margin:
+                return self._latch(
+                    state,
+                    t,
+                    FaultCode.THETA_STAR_MARGIN,
+                    f"tilt {math.degrees(theta):.1f} deg within {math.degrees(margin):.1f} deg "
+                    f"of the predicted toppling angle {math.degrees(theta_star):.1f} deg "
+                    f"(margin at {1e3 * state.speed:.1f} mm/s)",
+                )
         if state.slip > cfg.slip_distance:
             return self._latch(
                 state,
@@ -263,6 +274,12 @@ class SafetyRules:
         anchored = math.isfinite(state.anchor)
         tau = self.config.slip_filter_s
         x, z = _xz(self.geometry, p)
+        if math.isfinite(x):
+            dt = t - state.t_prev
+            if dt > 0.0:
+                speed = _low_pass(state.speed, (x - state.x_prev) / dt, dt, SPEED_FILTER_S)
+                changes["speed"] = speed
+            changes.update(x_prev=x, t_prev=t)
         if not anchored and fresh:
             n = state.rest_samples + 1
             mean = theta if n == 1 else state.theta_rest + (theta - state.theta_rest) / n

@@ -171,6 +171,12 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         raise Refused(str(e)) from None
     if seg.baseline_from == "none":
         out.notes.append("no force samples out of contact: the log's tare is trusted as is")
+    requested = trial.meta.extra.get("eta_requested")
+    if requested is not None and trial.meta.eta is not None:
+        out.notes.append(
+            f"eta raised from {requested:g} to {trial.meta.eta:.3f} during the push: the "
+            "smallest the theta* watchdog could guarantee at that speed"
+        )
     force = smooth(force_raw, rate, fl) - seg.baseline
     tool_mass = trial.meta.tool_mass
     if tool_mass is not None:

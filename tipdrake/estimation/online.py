@@ -13,10 +13,11 @@ Pure Python + numpy: the Drake system is a thin wrapper.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from tipdrake.control.safety_envelope import MAX_ETA_FLOOR, EnvelopeConfig, eta_floor
 from tipdrake.estimation.estimate import Estimate, EstimatorSettings, estimate
 from tipdrake.mechanics import PivotGeometry
 from tipdrake.trial import Trial, TrialMeta
@@ -74,6 +75,11 @@ class OnlineConfig:
     # predicted short by friction -- by 3 deg on the heart -- and the watchdog would stop
     # good trials. 0 = unknown.
     friction_arm: float = 0.0
+    # The safety envelope (tipdrake.control.safety_envelope): once the force model predicts
+    # theta*, eta is raised to the smallest the theta* watchdog can guarantee at the current
+    # speed, so a small eta ends in a retract, not in the watchdog's abort or a topple.
+    # None: eta as given. AddExperimentSystems passes the safety monitor's own envelope.
+    envelope: EnvelopeConfig | None = field(default_factory=EnvelopeConfig)
 
 
 class _Buffer:
@@ -144,6 +150,11 @@ class OnlineEstimator:
         self._p_last: tuple[float, float, float] | None = None
         self._vel = [0.0, 0.0, 0.0]
         self.accel = [0.0, 0.0, 0.0]
+        # eta as applied: raised above config.eta by the envelope's floor (eta_floor); the
+        # value when the retract fired is the one the log records.
+        self.eta_applied = config.eta
+        self.eta_floor = 0.0
+        self._tilt_age = 0.0
 
     def __deepcopy__(self, memo) -> OnlineEstimator:
         """Shared, not copied. Drake copies a system's abstract state on every unrestricted
@@ -165,8 +176,8 @@ class OnlineEstimator:
         self._buf.append((t, fx, fy, fz, px, py, pz, theta, visible, tilt_age))
         dt = t - self._last_t if self._last_t == self._last_t else 0.0  # NaN-safe first
         self._last_t = t
+        self._track_accel(dt, px, py, pz)
         if self._tool_mass > 0.0:
-            self._track_accel(dt, px, py, pz)
             m, a = self._tool_mass, self.accel
             fx, fy, fz = fx - m * a[0], fy - m * a[1], fz - m * a[2]
         if not self.contact and not self.retract:
@@ -198,6 +209,7 @@ class OnlineEstimator:
         self.torque += alpha * (tau - self.torque)
         if tag_visible and theta == theta:
             self.theta = theta
+            self._tilt_age = tilt_age
             if self._slow_tilt == self._slow_tilt:
                 self._slow_tilt += beta * (theta - self._slow_tilt)
             else:
@@ -231,8 +243,10 @@ class OnlineEstimator:
             self._n_model += 1
         if self.retract:
             return
+        if self.tipping and c.envelope is not None:
+            self._raise_eta(dt, pz)
         in_contact_long = t - self.contact_since >= c.min_contact_s
-        if self.tipping and in_contact_long and self.force <= c.eta * self.f_max:
+        if self.tipping and in_contact_long and self.force <= self.f_safe:
             if self._below_since != self._below_since:
                 self._below_since = t
             if t - self._below_since >= c.debounce_s:
@@ -253,6 +267,24 @@ class OnlineEstimator:
             v = self._vel[i] + k * ((p[i] - last[i]) / dt - self._vel[i])
             self.accel[i] += k * ((v - self._vel[i]) / dt - self.accel[i])
             self._vel[i] = v
+
+    def _raise_eta(self, dt: float, pz: float) -> None:
+        """eta_applied = max(eta, the envelope's floor for the current prediction, speed and
+        force noise); the floor follows the prediction, so it is not latched."""
+        theta_star = self.theta_star()
+        if theta_star != theta_star or not dt > 0.0:
+            return
+        c = self.config
+        u = self._push_dir
+        speed = self._vel[0] * u[0] + self._vel[1] * u[1] + self._vel[2] * u[2]
+        lever = max(pz - self._pivot[2], 1e-3)
+        n = self._bias_n
+        sd = math.sqrt(self._noise_m2 / (n - 1)) if n > 1 else 0.0
+        alpha = 1.0 - math.exp(-dt / c.force_tau_s)
+        noise = sd * math.sqrt(alpha / (2.0 - alpha)) / self.f_max if self.f_max > 0 else 0.0
+        floor = eta_floor(theta_star, speed, 1.0 / lever, c.envelope, noise, self._tilt_age)
+        self.eta_floor = min(floor, MAX_ETA_FLOOR)
+        self.eta_applied = max(c.eta, self.eta_floor)
 
     def _tipping_drop(self, beta: float) -> float:
         """How far below its peak the slow force must fall to call tipping (N): the larger
@@ -275,7 +307,7 @@ class OnlineEstimator:
 
     @property
     def f_safe(self) -> float:
-        return self.config.eta * self.f_max
+        return self.eta_applied * self.f_max
 
     def model(self) -> tuple[float, float, bool]:
         """(a, b, valid) of tau = a cos(theta) - b sin(theta) from the tipping samples."""
@@ -302,12 +334,16 @@ class OnlineEstimator:
         d = self._buf.view
         visible = d[:, 8] > 0.5
         theta = np.where(visible, d[:, 7], np.nan)
+        meta = self.meta
+        if self.eta_applied > self.config.eta:
+            extra = dict(meta.extra, eta_requested=self.config.eta)
+            meta = replace(meta, eta=self.eta_applied, extra=extra)
         return Trial(
             t=d[:, 0].copy(),
             force=d[:, 1:4].copy(),
             p=d[:, 4:7].copy(),
             theta=theta,
-            meta=self.meta,
+            meta=meta,
             tag_visible=None if visible.all() else visible,
             tilt_age=d[:, 9].copy() if np.any(d[:, 9] != 0.0) else None,
         )
