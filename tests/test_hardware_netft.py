@@ -1,6 +1,7 @@
 """Net F/T: record encoding, counts per unit, the driver against a fake sensor and the
 emulator, and the NetFtSensor Drake system's tare, all on loopback."""
 
+import re
 import socket
 import struct
 import threading
@@ -100,8 +101,17 @@ def wait_for(predicate, timeout_s=1.0):
 
 
 def start_in_thread(driver):
+    """driver.start() in a thread: result["first"] is its reading, result["error"] what it
+    raised."""
     result = {}
-    thread = threading.Thread(target=lambda: result.setdefault("first", driver.start()))
+
+    def start():
+        try:
+            result["first"] = driver.start()
+        except NetFtTimeoutError as e:
+            result["error"] = e
+
+    thread = threading.Thread(target=start)
     thread.start()
     return thread, result
 
@@ -148,6 +158,27 @@ def test_driver_start_times_out_with_the_address(fake):
             driver.start()
     finally:
         driver.stop()
+
+
+def test_a_stream_of_unhealthy_records_is_reported_as_such_not_as_silence(fake):
+    driver = NetFtDriver(NetFtConfig(port=fake.port, start_attempts=3, start_retry_s=0.05))
+    try:
+        thread, result = start_in_thread(driver)
+        for rdt in (1, 2, 3):
+            fake.expect(RdtCommand.START_REALTIME)
+            fake.send(rdt, status=0x8000_0001)  # answers every request, flags every record
+        thread.join(2.0)
+    finally:
+        driver.stop()
+    assert "first" not in result
+    message = str(result["error"])
+    assert f"127.0.0.1:{fake.port}" in message and "sent no record" not in message
+    assert re.search(r"non-zero status \(status 0x80000001, [123] records\)", message), message
+
+
+def test_an_unresolvable_address_names_the_host():
+    with pytest.raises(OSError, match="Net F/T address 'no-such-host.invalid': cannot resolve"):
+        NetFtDriver(NetFtConfig(address="no-such-host.invalid"))
 
 
 def test_netft_sensor_system_tares_then_freezes_and_reports_stale():

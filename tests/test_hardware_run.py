@@ -11,6 +11,7 @@ scenario. Controller "mpc" and eta 0.5 keep the trial short (about 10 s of plant
 import json
 import math
 import queue
+import re
 import socket
 import subprocess
 import sys
@@ -25,7 +26,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from tipdrake.cli import main
-from tipdrake.hardware.egm_emulator import EgmEmulatorConfig, EgmRobotEmulator
+from tipdrake.hardware.egm_emulator import EgmEmulatorConfig, EgmFaultInjection, EgmRobotEmulator
 from tipdrake.hardware.netft_emulator import NetFtEmulator, NetFtEmulatorConfig
 from tipdrake.hardware.run import LoadHardwareScenario
 from tipdrake.hardware.udp_tilt import (
@@ -184,6 +185,86 @@ def test_dry_run_checks_joints_against_q0_and_never_moves_the_arm(tmp_path, caps
     else:
         assert code == 1
         assert "joint 1 is 2.00 deg from the scenario's q0 (limit 1.00 deg)" in out
+
+
+def test_bad_input_names_the_field_and_leaves_no_output_directory(tmp_path, capsys):
+    egm, netft, tilt = _free_udp_ports(3)
+    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    text = path.read_text()
+    assert "address: 127.0.0.1        # the sensor" in text
+    path.write_text(text.replace("127.0.0.1        # the sensor", "no.such.invalid  # the sensor"))
+    out = tmp_path / "out"
+    assert main(["run", "--scenario", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "hardware.netft.address 'no.such.invalid': cannot resolve" in err
+    assert not out.exists()
+
+
+def test_a_refused_check_leaves_no_output_directory(tmp_path, capsys):
+    egm, netft, tilt = _free_udp_ports(3)
+    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    text = path.read_text().replace("first_message_timeout_s: 5.0", "first_message_timeout_s: 0.2")
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["run", "--scenario", str(path), "--out", str(out)]) == 1
+    assert "no message from the robot" in capsys.readouterr().out
+    assert not out.exists()
+
+
+def test_a_fault_mid_run_is_printed_with_its_reason_and_recorded_in_the_trial(tmp_path, capsys):
+    """The robot goes silent once the run has started (its output directory appears just
+    before the first motion): the run stops on the comm timeout, says why, and the trial's
+    sidecar records the fault."""
+    from tipdrake.trial import read_meta
+
+    egm, netft, tilt = _free_udp_ports(3)
+    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    q0 = np.asarray(LoadHardwareScenario(str(path)).setup.q0)
+    faults = EgmFaultInjection()
+    robot = EgmRobotEmulator(EgmEmulatorConfig(port=egm, q0=q0.tolist(), faults=faults))
+    sensor = NetFtEmulator(NetFtEmulatorConfig(port=netft), lambda t: np.zeros(6))
+    stop = threading.Event()
+    publisher = _tilt_publisher(tilt, stop)
+    out = tmp_path / "out"
+
+    def silence_after_start() -> None:
+        if _wait(out.exists, 60.0):
+            replies = len(robot.received_commands)
+            _wait(lambda: len(robot.received_commands) > replies + 50, 10.0)
+        faults.stop_sending_after_s = 0.0  # from the next cycle on: silent
+
+    injector = threading.Thread(target=silence_after_start, daemon=True)
+    robot.start()
+    sensor.start()
+    injector.start()
+    try:
+        code = main(["run", "--scenario", str(path), "--out", str(out)])
+    finally:
+        injector.join(70.0)
+        stop.set()
+        publisher.join(2.0)
+        sensor.stop()
+        robot.stop()
+    printed = capsys.readouterr().out
+    assert code == 1, printed
+    reason = re.search(r"status: REFUSED — (.*)", printed).group(1)
+    assert re.fullmatch(
+        r"EGM fault comm_timeout: no robot message for \d+ ms \(limit 100 ms\)", reason
+    )
+    sidecar = json.loads((out / "trial.json").read_text())
+    assert sidecar["fault"] == {"code": "egm_comm_timeout", "message": reason}
+    assert read_meta(out / "trial.json").extra["fault"] == sidecar["fault"]  # a reader keeps it
+    commands = np.array([q for _, q in robot.received_commands])
+    steps = np.diff(commands, axis=0)
+    assert np.abs(steps).max() <= 0.004 + 1e-12  # the session's limits held through it all
+    assert np.abs(np.diff(steps, axis=0)).max() <= 10.0 * 0.004**2 + 1e-12
+
+
+def _wait(predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    return predicate()
 
 
 # -- the full trial ------------------------------------------------------------------------------

@@ -46,7 +46,6 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--scenario {args.scenario}: file not found")
     if args.eta is not None and not 0.0 < args.eta < 1.0:
         raise UsageError(f"--eta {args.eta}: must be between 0 and 1 (exclusive)")
-    out_dir = prepare_output_dir(args.out) if args.out else None
 
     from tipdrake.hardware.run import LoadHardwareScenario, run_hardware
 
@@ -56,8 +55,20 @@ def run(args: argparse.Namespace) -> int:
     if args.controller is not None:
         hw.controller = args.controller
     progress = progress_line(f"running {hw.setup.object}")
+    # Made only when the run starts (every check passed): bad input or a refusal leaves no
+    # empty directory behind, and a path that cannot be written still stops before motion.
+    out_dir: Path | None = None
 
-    result = run_hardware(hw, dry_run=args.dry_run, progress=None if args.json else progress)
+    def make_out_dir() -> None:
+        nonlocal out_dir
+        out_dir = prepare_output_dir(args.out)
+
+    result = run_hardware(
+        hw,
+        dry_run=args.dry_run,
+        progress=None if args.json else progress,
+        on_start=make_out_dir if args.out else None,
+    )
     if result.trial is not None and not args.json:
         print(file=sys.stderr)
     if out_dir is not None and result.trial is not None:

@@ -84,8 +84,5 @@ class EgmRobotInterface(LeafSystem):
             self._session.set_target(self._target_port.Eval(context))
         fault = self._sample(discrete_state)
         if self._stop_on_fault and fault != EgmFault.NONE:
-            status = self._session.status()
-            return EventStatus.ReachedTermination(
-                self, f"EGM fault {fault.value}: {status.fault_message}"
-            )
+            return EventStatus.ReachedTermination(self, self._session.status().fault_text)
         return EventStatus.Succeeded()

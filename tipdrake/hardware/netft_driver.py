@@ -62,10 +62,16 @@ class NetFtDriver:
     def __init__(self, config: NetFtConfig | None = None):
         self.config = config or NetFtConfig()
         self.config.calibration.validate()
+        try:
+            self._sensor_ip = socket.gethostbyname(self.config.address)
+        except OSError as e:  # the resolver's message names neither the field nor the host
+            raise OSError(
+                f"Net F/T address {self.config.address!r}: cannot resolve this host "
+                f"({e.strerror or e})"
+            ) from None
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("", 0))
         self._sock.settimeout(0.01)
-        self._sensor_ip = socket.gethostbyname(self.config.address)
         self._lock = threading.Lock()
         self._first = threading.Event()
         self._stop = threading.Event()
@@ -88,9 +94,17 @@ class NetFtDriver:
             self._send(RdtCommand.START_REALTIME)
             if self._first.wait(self.config.start_retry_s):
                 return self.latest()
+        where = f"Net F/T at {self.config.address}:{self.config.port}"
+        attempts = f"{self.config.start_attempts} start requests"
+        with self._lock:
+            unhealthy, status = self.counters.unhealthy, self._last_status
+        if unhealthy:  # it streams, but flags every record: a sensor fault, not the link
+            raise NetFtTimeoutError(
+                f"{where} sent only records with a non-zero status (status 0x{status:08x}, "
+                f"{unhealthy} records) after {attempts}: check the sensor's error state"
+            )
         raise NetFtTimeoutError(
-            f"Net F/T at {self.config.address}:{self.config.port} sent no record after "
-            f"{self.config.start_attempts} start requests (address, power, another client?)"
+            f"{where} sent no record after {attempts} (address, power, another client?)"
         )
 
     def bias(self) -> None:

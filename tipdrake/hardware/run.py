@@ -31,11 +31,13 @@ Why the run is shaped like this:
 
 import dataclasses
 import math
+import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+import yaml
 from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator, SimulatorStatus
@@ -52,7 +54,7 @@ from tipdrake.experiments import (
     collect_outcome,
     loop_json,
 )
-from tipdrake.hardware.egm_session import EgmTimeoutError
+from tipdrake.hardware.egm_session import EgmFault, EgmTimeoutError
 from tipdrake.hardware.netft_driver import NetFtTimeoutError
 from tipdrake.hardware.station import (
     EGM_SYSTEM_NAME,
@@ -123,7 +125,7 @@ def LoadHardwareScenario(filename: str | None = None, data: str | None = None) -
         return yaml_load_typed(
             schema=HardwareScenario, filename=filename, data=data, defaults=HardwareScenario()
         )
-    except (RuntimeError, ValueError, TypeError) as e:
+    except (RuntimeError, ValueError, TypeError, yaml.YAMLError) as e:
         source = filename if filename is not None else "hardware scenario data"
         raise UsageError(f"{source}: bad hardware scenario ({str(e).splitlines()[0]})") from None
 
@@ -173,6 +175,21 @@ def _validate(hw: HardwareScenario) -> None:
             raise UsageError("tilt: a camera needs X_WC (the camera's pose in W)")
         if not hw.tilt.calibration:
             raise UsageError("tilt: a camera needs its calibration yaml")
+    _check_host("hardware.egm.address", hw.hardware.egm.address)
+    _check_host("hardware.netft.address", hw.hardware.netft.address)
+    if isinstance(hw.tilt, UdpTiltConfig):
+        _check_host("tilt.address", hw.tilt.address)
+
+
+def _check_host(field: str, host: str) -> None:
+    """UsageError naming the scenario field and the host when the name does not resolve:
+    the resolver's own message names neither, and a typo in a hostname is bad input."""
+    try:
+        socket.gethostbyname(host)
+    except OSError as e:
+        raise UsageError(
+            f"{field} {host!r}: cannot resolve this host ({e.strerror or e})"
+        ) from None
 
 
 def BuildHardwareTrialDiagram(hw: HardwareScenario) -> HardwareTrialDiagram:
@@ -291,8 +308,8 @@ def check_ready(td: HardwareTrialDiagram, hw: HardwareScenario) -> ReadyCheck:
             f"fault {status.fault.value}"
         )
         age = status.seconds_since_feedback
-        if status.fault.value != "none":
-            reasons.append(f"EGM fault {status.fault.value}: {status.fault_message}")
+        if status.fault != EgmFault.NONE:
+            reasons.append(status.fault_text)
         elif not feedback.egm_active:
             reasons.append(
                 f"EGM not active: motors {feedback.motor_state.name}, MCI "
@@ -390,10 +407,29 @@ class HardwareRunResult:
         return out
 
 
+@dataclass(frozen=True)
+class RunFault:
+    """What ended a run on a fault: a short code for logs and the one-line reason. The
+    trial's sidecar records it (`fault`), so a log read later says why it stops short."""
+
+    code: str  # "egm_<EgmFault value>", "netft_stale", "tilt_stale", "error", "safety", "stopped"
+    message: str
+
+    def to_json(self) -> dict:
+        return {"code": self.code, "message": self.message}
+
+
+def _egm_fault(td: HardwareTrialDiagram) -> RunFault | None:
+    status = td.session.status()
+    if status.fault == EgmFault.NONE:
+        return None
+    return RunFault(f"egm_{status.fault.value}", status.fault_text)
+
+
 class _Watchdog:
     """Simulator monitor: ends the run on the hardware faults the controller cannot see
     (a stale Net F/T stream out of the retract, no fresh tilt when the approach begins)
-    and on an EGM fault, keeping the first reason."""
+    and on an EGM fault, keeping the first one."""
 
     def __init__(self, td: HardwareTrialDiagram, hw: HardwareScenario):
         self._td = td
@@ -402,27 +438,27 @@ class _Watchdog:
         self._stale = td.station.GetOutputPort("ft_sensor.stale")
         self._stale_since: float | None = None
         self._approach_checked = False
-        self.reason = ""
+        self.fault: RunFault | None = None
 
     def __call__(self, context) -> EventStatus:
-        if not self.reason:
-            self.reason = self._check(context)
-        if self.reason:
-            return EventStatus.ReachedTermination(self._td.diagram, self.reason)
+        if self.fault is None:
+            self.fault = self._check(context)
+        if self.fault is not None:
+            return EventStatus.ReachedTermination(self._td.diagram, self.fault.message)
         return EventStatus.Succeeded()
 
-    def _check(self, context) -> str:
+    def _check(self, context) -> RunFault | None:
         td, t = self._td, context.get_time()
         station_context = td.station.GetMyContextFromRoot(context)
         if self._egm.Eval(station_context)[0] != 0:
-            status = td.session.status()
-            return f"EGM fault {status.fault.value}: {status.fault_message}"
+            return _egm_fault(td)
         phase = td.controller.state(td.controller.GetMyContextFromRoot(context)).phase
         retracting = phase in (Phase.RETRACT, Phase.ABORT_RETRACT, Phase.HOLD)
         if self._stale.Eval(station_context)[0] > 0.5 and not retracting:
             self._stale_since = t if self._stale_since is None else self._stale_since
             if t - self._stale_since >= self._hw.ft_stale_s:
-                return f"Net F/T stream stale for {t - self._stale_since:.2f} s"
+                stale_s = t - self._stale_since
+                return RunFault("netft_stale", f"Net F/T stream stale for {stale_s:.2f} s")
         else:
             self._stale_since = None
         if phase == Phase.APPROACH and not self._approach_checked:
@@ -431,8 +467,11 @@ class _Watchdog:
             visible = td.tilt.GetOutputPort("tag_visible").Eval(tilt_context)[0] > 0.5
             age = td.tilt.GetOutputPort("theta_age").Eval(tilt_context)[0]
             if not visible or age > self._hw.safety.stale_tilt_s:
-                return f"no fresh tilt when the approach began (visible {visible}, age {age:.2f} s)"
-        return ""
+                return RunFault(
+                    "tilt_stale",
+                    f"no fresh tilt when the approach began (visible {visible}, age {age:.2f} s)",
+                )
+        return None
 
 
 def run_hardware(
@@ -440,12 +479,16 @@ def run_hardware(
     *,
     dry_run: bool = False,
     progress: Callable[[float, str], None] | None = None,
+    on_start: Callable[[], None] | None = None,
 ) -> HardwareRunResult:
     """Check, then (unless dry_run) run one push-retract trial in real time and estimate.
 
     Returns a refused result with a one-line reason for an infeasible object, a robot or
     sensor that does not answer or is not ready, a fault during the run, or data that do not
     fit. Bad configuration raises UsageError; a port already in use raises OSError.
+    `on_start` is called once every check has passed, just before the first motion: the
+    place for side effects that only a run should leave behind (an output directory), so
+    a refusal or bad input leaves nothing; what it raises ends the run before any motion.
     """
     verdict = check_feasibility(TrialConfig(scenario=hw.setup))
     if not verdict.feasible:
@@ -462,6 +505,8 @@ def run_hardware(
             return HardwareRunResult("refused", check.reason, dry_run, check)
         if dry_run:
             return HardwareRunResult("ok", "", True, check)
+        if on_start is not None:
+            on_start()
         return _run_trial(td, hw, simulator, check, progress)
     finally:
         ShutdownHardwareStation(td.station)
@@ -486,7 +531,7 @@ def _run_trial(td, hw, simulator: Simulator, check: ReadyCheck, progress) -> Har
     ctrl_context = td.controller.GetMyContextFromRoot(context)
     t0 = context.get_time()
     start = time.perf_counter()
-    stop_reason = ""
+    stop: RunFault | None = None
     t = t0
     next_progress = t0
     try:
@@ -494,7 +539,7 @@ def _run_trial(td, hw, simulator: Simulator, check: ReadyCheck, progress) -> Har
             status = simulator.AdvanceTo(t + pacer.period)
             t = context.get_time()
             if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
-                stop_reason = watchdog.reason or _egm_reason(td) or status.message()
+                stop = watchdog.fault or _egm_fault(td) or RunFault("stopped", status.message())
                 break
             st = td.controller.state(ctrl_context)
             if td.controller.logic.done(st, t):
@@ -504,9 +549,11 @@ def _run_trial(td, hw, simulator: Simulator, check: ReadyCheck, progress) -> Har
                 next_progress += 0.5
             pacer.wait()
     except Exception as e:  # noqa: BLE001 - any failure must end stopped and reported
-        stop_reason = f"stopped by an error: {type(e).__name__}: {str(e).splitlines()[0]}"
+        stop = RunFault(
+            "error", f"stopped by an error: {type(e).__name__}: {str(e).splitlines()[0]}"
+        )
     wall = time.perf_counter() - start
-    return _collect(td, hw, context, check, stop_reason, t, wall, pacer)
+    return _collect(td, hw, context, check, stop, t, wall, pacer)
 
 
 def pacing_period(config: HardwareStationConfig) -> float:
@@ -551,15 +598,15 @@ class _RealTimePacer:
             self._next = now + self._wall_period
 
 
-def _egm_reason(td: HardwareTrialDiagram) -> str:
-    status = td.session.status()
-    return "" if status.fault.value == "none" else f"EGM fault {status.fault.value}"
-
-
-def _collect(td, hw, context, check, stop_reason: str, t_end: float, wall: float, pacer):
+def _collect(td, hw, context, check, stop: RunFault | None, t_end: float, wall: float, pacer):
+    reason = "" if stop is None else stop.message
     out = collect_outcome(
-        td.estimator, td.controller, td.safety, context, t_end, hw.max_trial_s, stop_reason
+        td.estimator, td.controller, td.safety, context, t_end, hw.max_trial_s, reason
     )
+    if stop is None and out.fault:
+        stop = RunFault("safety", out.fault)
+    if stop is not None:
+        out.trial.meta.extra["fault"] = stop.to_json()
     theta = out.trial.theta[np.isfinite(out.trial.theta)]
     return HardwareRunResult(
         status=out.status,
