@@ -143,6 +143,13 @@ def test_bring_to_rest_brakes_a_moving_command_within_the_limits(session):
     assert np.all(held < Q0 + 1.0)  # stopped short of the target
 
 
+@pytest.mark.parametrize("field", ["max_step_rad", "max_accel_rad_s2", "cycle_s"])
+def test_a_limit_that_is_not_positive_is_refused_before_the_port_opens(field):
+    config = EgmSessionConfig(port=0, **{field: 0.0})
+    with pytest.raises(ValueError, match=f"{field} must be > 0"):
+        EgmSession(config)
+
+
 def test_first_message_timeout_is_a_clear_error(session):
     with pytest.raises(EgmTimeoutError, match="no message from the robot"):
         session.wait_for_first_message(0.05)
@@ -365,8 +372,13 @@ def test_fault_during_a_fast_ramp_brakes_to_rest_within_every_limit(lockstep, fa
     else:
         assert consecutive.all()
         assert travel.max() > MAX_STEP  # it braked: it did not stop dead in one reply
-    after = np.abs(steps[FAULT_REPLY - 1 :]).max()
-    print(f"{fault}: largest per-reply step after the fault {np.degrees(after):.3f} deg")
+    after = np.degrees(np.abs(steps[FAULT_REPLY - 1 :]).max())
+    change = np.degrees(np.abs(changes[FAULT_REPLY - 2 :][consecutive[FAULT_REPLY - 2 :]]).max())
+    print(
+        f"{fault}: after the fault, largest per-reply step {after:.3f} deg (limit "
+        f"{np.degrees(MAX_STEP):.3f}), largest change of step {change:.4f} deg (limit "
+        f"{np.degrees(STEP_CHANGE):.4f}), then at rest"
+    )
 
 
 def test_garbage_datagram_during_a_ramp_is_counted_and_the_ramp_goes_on(lockstep):

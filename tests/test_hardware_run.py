@@ -198,6 +198,10 @@ def test_bad_input_names_the_field_and_leaves_no_output_directory(tmp_path, caps
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "hardware.netft.address 'no.such.invalid': cannot resolve" in err
     assert not out.exists()
+    path.write_text(text.replace("max_step_rad: 0.004", "max_step_rad: 0.004\n    cycle_s: 0"))
+    assert main(["run", "--scenario", str(path), "--out", str(out)]) == 2
+    assert "hardware.egm.cycle_s must be > 0, got 0.0" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_a_refused_check_leaves_no_output_directory(tmp_path, capsys):

@@ -86,6 +86,11 @@ class EgmSessionConfig:
     velocity_filter_tau_s: float = 0.01  # first-order filter on the differenced feedback
 
     def ramp_limits(self) -> RampLimits:
+        """The command's limits per reply; ValueError naming a field that is not > 0 (the
+        ramp divides by them: a zero would make every command NaN)."""
+        for name in ("max_step_rad", "max_accel_rad_s2", "cycle_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         return RampLimits(self.max_step_rad, self.max_accel_rad_s2, self.cycle_s)
 
 

@@ -175,6 +175,10 @@ def _validate(hw: HardwareScenario) -> None:
             raise UsageError("tilt: a camera needs X_WC (the camera's pose in W)")
         if not hw.tilt.calibration:
             raise UsageError("tilt: a camera needs its calibration yaml")
+    try:
+        hw.hardware.egm.ramp_limits()
+    except ValueError as e:
+        raise UsageError(f"hardware.egm.{e}") from None
     _check_host("hardware.egm.address", hw.hardware.egm.address)
     _check_host("hardware.netft.address", hw.hardware.netft.address)
     if isinstance(hw.tilt, UdpTiltConfig):
