@@ -16,7 +16,8 @@ this end is where safety lives:
   on the command brakes from where it was, within the same limits, to rest and stays there
   with zero speed until `clear_fault()`, and the fault is reported with why. It never
   jumps to the robot's measured position: the robot may lag the command by degrees, and
-  the step limit binds what the robot is sent, not where it is.
+  the step limit binds what the robot is sent, not where it is. After a gap longer than
+  the comm timeout the command goes on from rest: the robot stood on it all along.
 
 Sockets and threads, but no Drake: EgmRobotInterface wraps this in a LeafSystem.
 """
@@ -86,8 +87,8 @@ class EgmSessionConfig:
     velocity_filter_tau_s: float = 0.01  # first-order filter on the differenced feedback
 
     def ramp_limits(self) -> RampLimits:
-        """The command's limits per reply; ValueError naming a field that is not > 0 (the
-        ramp divides by them: a zero would make every command NaN)."""
+        """The command's limits per reply; ValueError naming a field that is not > 0 (a zero
+        acceleration or cycle makes every command NaN, a zero step never moves)."""
         for name in ("max_step_rad", "max_accel_rad_s2", "cycle_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
@@ -195,9 +196,9 @@ class EgmSession:
         self._thread.start()
 
     def bring_to_rest(self, timeout_s: float = 1.0) -> bool:
-        """Drop the target, so the command brakes to rest, and wait until a reply has
-        commanded rest, the robot stops streaming, or `timeout_s`. Returns whether the
-        command is at rest (False at once without the reply thread).
+        """Drop the target (set no new one after this), so the command brakes to rest, and
+        wait until a reply has commanded rest, the robot stops streaming, or `timeout_s`.
+        Returns whether the command is at rest (False at once without the reply thread).
 
         Call it before close() whenever the command may be moving: the robot reuses the
         last reply it got, so a port closed mid-motion stops its reference dead, the jump
