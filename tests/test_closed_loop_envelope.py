@@ -25,11 +25,11 @@ def _config(eta: float) -> TrialConfig:
 
 def test_eta_below_the_floor_is_raised_before_motion_with_a_note():
     verdict = check_eta(_config(0.02))
-    assert 0.05 < verdict.eta < 0.1 and verdict.eta == verdict.floor
+    assert 0.05 < verdict.eta < 0.12 and verdict.eta == verdict.floor
     assert verdict.note.startswith("eta 0.02 raised to ")
     assert "flashlight (theta* 15.1 deg) at 5.0 mm/s" in verdict.note
-    kept = check_eta(_config(0.1))
-    assert kept.eta == 0.1 and not kept.note and not kept.refused
+    kept = check_eta(_config(0.2))
+    assert kept.eta == 0.2 and not kept.note and not kept.refused
 
 
 def test_the_toppled_run_now_retracts_in_time_with_the_online_floor_alone():
@@ -41,7 +41,7 @@ def test_the_toppled_run_now_retracts_in_time_with_the_online_floor_alone():
     assert margin > math.radians(0.3), math.degrees(margin)
     assert result.fault == ""  # the retract was the trigger's, not the watchdog's abort
     est = td.estimator.estimator(td.estimator.GetMyContextFromRoot(simulator.get_context()))
-    assert 0.05 < est.eta_applied < 0.1
+    assert 0.05 < est.eta_applied < 0.12
     assert result.trial.meta.extra["eta_requested"] == pytest.approx(0.02)
     assert any(n.startswith("eta raised from 0.02 to ") for n in result.offline.notes)
     assert result.status == "ok", result.reason

@@ -178,10 +178,10 @@ def test_theta_star_margin_stops_a_push_whose_trigger_would_fire_at_theta_star()
     rules, first, _ = _run(seq)
     assert rules.fault == FaultCode.THETA_STAR_MARGIN
     z = seq["p_fingertip"][first, 2] - seq["geometry"].pivot_point[2]
-    margin = watchdog_margin(
-        theta_star, rules.state.speed, 1.0 / z, SafetyConfig().envelope, seq["theta_age"][first]
-    )
-    assert seq["theta"][first] > theta_star - margin >= seq["theta"][:first].max()
+    t_capture, tilt = sorted(rules.state.frames, key=lambda frame: frame[1])[1]  # the median
+    age = seq["t"][first] - t_capture
+    margin = watchdog_margin(theta_star, rules.state.speed, 1.0 / z, SafetyConfig().envelope, age)
+    assert tilt > theta_star - margin
     assert seq["phase"][first] == 2.0  # before the trigger's retract
     # The margin covers the base, the prediction's 2 SDs and the stop at the push's speed
     # (5 mm/s at a 0.475 m lever: about 0.1 deg).

@@ -214,7 +214,10 @@ def check_eta(config: TrialConfig) -> EtaVerdict:
     alpha = 1.0 - math.exp(-1.0 / (rate * OnlineConfig().force_tau_s))
     noise = scenario.ft_sensor.noise.force_sd * math.sqrt(alpha / (2.0 - alpha))
     f_max = setup.mass * STANDARD_GRAVITY * setup.d / lever
-    floor = eta_floor(setup.theta_star, speed, 1.0 / lever, envelope, noise / f_max, tilt_age)
+    tilt_sd = math.radians(config.tilt_noise.sd_deg)
+    floor = eta_floor(
+        setup.theta_star, speed, 1.0 / lever, envelope, noise / f_max, tilt_age, tilt_sd
+    )
     if floor > MAX_ETA_FLOOR:
         return EtaVerdict(
             config.eta,

@@ -15,9 +15,11 @@ Two things stand between a push and a topple, and both need room before theta*:
   constant), so eta leaves a gap asin(eta sin(theta*)) before theta*. A trigger inside M
   would be overtaken by the watchdog, and one past it would topple the object, so the
   smallest eta that is safe is the one whose gap is M plus the trigger's own lag
-  (trigger_lag_s at the current tipping rate): eta_min = sin(M + lag) / sin(theta*). It
-  must also stay above the force noise: eta F_max at least force_sds SDs of the trigger's
-  filtered force, or the noise, not the object, decides when the trigger fires.
+  (trigger_lag_s at the current tipping rate) and a few SDs of a tag frame's noise, which
+  the watchdog's median of three frames damps but does not remove:
+  eta_min = sin(M + lag + noise) / sin(theta*). It must also stay above the force noise:
+  eta F_max at least force_sds SDs of the trigger's filtered force, or the noise, not the
+  object, decides when the trigger fires.
 
 Every margin is in the tilt the tilt source measures: theta* is predicted in it too, so a
 tag zero offset cancels.
@@ -52,12 +54,20 @@ class EnvelopeConfig:
     decel: float = 0.05  # m/s^2, braking
     trigger_lag_s: float = 0.05  # s, force filter plus debounce of the eta trigger
     force_sds: float = 5.0  # eta F_max above this many SDs of the trigger's force noise
+    tilt_noise_sds: float = 2.0  # SDs of a tag frame's noise between trigger and watchdog
 
     def validate(self) -> None:
         for name in ("decel", "prediction_sds", "force_sds"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"EnvelopeConfig.{name} must be positive")
-        for name in ("theta_margin", "theta_star_rel_sd", "latency_s", "trigger_lag_s"):
+        names = (
+            "theta_margin",
+            "theta_star_rel_sd",
+            "latency_s",
+            "trigger_lag_s",
+            "tilt_noise_sds",
+        )
+        for name in names:
             if not getattr(self, name) >= 0:
                 raise ValueError(f"EnvelopeConfig.{name} must be non-negative")
 
@@ -96,14 +106,17 @@ def eta_floor(
     config: EnvelopeConfig,
     force_noise_ratio: float = 0.0,
     tilt_age: float = 0.0,
+    tilt_sd: float = 0.0,
 ) -> float:
     """The smallest eta the watchdog can guarantee for this theta* and speed (see the module
-    docstring). force_noise_ratio: the trigger's filtered force noise SD over F_max.
-    Returns a value above MAX_ETA_FLOOR (up to inf) when no eta leaves the room needed."""
+    docstring). force_noise_ratio: the trigger's filtered force noise SD over F_max;
+    tilt_sd: a tag frame's noise SD (rad). Returns a value above MAX_ETA_FLOOR (up to inf)
+    when no eta leaves the room needed."""
     if not theta_star > 0:
         return math.inf
     lag = dtheta_dx * max(float(speed), 0.0) * config.trigger_lag_s
-    gap = watchdog_margin(theta_star, speed, dtheta_dx, config, tilt_age) + lag
+    noise = config.tilt_noise_sds * max(float(tilt_sd), 0.0)
+    gap = watchdog_margin(theta_star, speed, dtheta_dx, config, tilt_age) + lag + noise
     if gap >= theta_star:
         return math.inf
     return max(math.sin(gap) / math.sin(theta_star), config.force_sds * force_noise_ratio)

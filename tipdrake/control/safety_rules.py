@@ -12,10 +12,12 @@ safe blind: it moves away from the object).
 
 - FORCE_CAP: |force| of the wrench above config.force_cap.
 - THETA_LIMIT: |theta| above the absolute cap config.theta_limit.
-- THETA_STAR_MARGIN: theta above the estimator's predicted toppling angle less the
-  envelope's margin at the fingertip's current speed (safety_envelope.watchdog_margin: a
-  base margin, the prediction's uncertainty and the tilt gained while stopping), once a
-  prediction exists (theta_star NaN means none yet).
+- THETA_STAR_MARGIN: the median of the last three fresh tilt frames above the estimator's
+  predicted toppling angle less the envelope's margin at the fingertip's current speed
+  (safety_envelope.watchdog_margin: a base margin, the prediction's uncertainty and the
+  tilt gained while stopping, from that frame's age), once a prediction exists (theta_star
+  NaN means none yet). The median, because one noisy or flipped frame must not abort a
+  good trial; its lag (about a frame) is in its age.
 - SLIP: the fingertip advanced along the push further than the tilt explains. For a rigid
   face tipping about a fixed pivot, the ball centre at (x, z) in the pivot frame {O} keeps
   z sin(theta) - x cos(theta) constant (the face's distance from the pivot plus the ball
@@ -110,6 +112,7 @@ class SafetyState:
     x_prev: float = math.nan  # fingertip along the push at the previous sample, m
     t_prev: float = math.nan
     speed: float = 0.0  # m/s, the fingertip's filtered speed along the push
+    frames: tuple = ()  # up to the last three fresh tilt frames: (capture time, theta)
 
     def __deepcopy__(self, memo) -> "SafetyState":
         # Immutable, so the copy Drake makes of abstract state on every update can be the
@@ -239,13 +242,14 @@ class SafetyRules:
         if math.isfinite(theta_star):
             _, z = _xz(self.geometry, p)
             dtheta_dx = 1.0 / max(z, 1e-3)
-            margin = watchdog_margin(theta_star, state.speed, dtheta_dx, cfg.envelope, theta_age)
-            if theta > theta_star - margin:
+            tilt, age = _median_frame(state.frames, t, theta, theta_age)
+            margin = watchdog_margin(theta_star, state.speed, dtheta_dx, cfg.envelope, age)
+            if tilt > theta_star - margin:
                 return self._latch(
                     state,
                     t,
                     FaultCode.THETA_STAR_MARGIN,
-                    f"tilt {math.degrees(theta):.1f} deg within {math.degrees(margin):.1f} deg "
+                    f"tilt {math.degrees(tilt):.1f} deg within {math.degrees(margin):.1f} deg "
                     f"of the predicted toppling angle {math.degrees(theta_star):.1f} deg "
                     f"(margin at {1e3 * state.speed:.1f} mm/s)",
                 )
@@ -271,6 +275,8 @@ class SafetyRules:
             changes["t_contact"] = t
         settled = in_contact and t - changes.get("t_contact", state.t_contact) >= CONTACT_SETTLE_S
         fresh = math.isfinite(theta) and (theta_age == 0.0 or theta_age < state.theta_age)
+        if fresh:
+            changes["frames"] = (*state.frames[-2:], (t - theta_age, theta))
         anchored = math.isfinite(state.anchor)
         tau = self.config.slip_filter_s
         x, z = _xz(self.geometry, p)
@@ -296,6 +302,15 @@ class SafetyRules:
     @staticmethod
     def _latch(state: SafetyState, t: float, code: FaultCode, reason: str) -> SafetyState:
         return replace(state, fault=code, reason=reason, t_fault=t)
+
+
+def _median_frame(frames: tuple, t: float, theta: float, theta_age: float) -> tuple[float, float]:
+    """(tilt, age) of the median of the last three fresh frames; the raw sample until there
+    are three."""
+    if len(frames) < 3:
+        return theta, theta_age
+    t_capture, tilt = sorted(frames, key=lambda frame: frame[1])[1]
+    return tilt, t - t_capture
 
 
 def _xz(geometry: PivotGeometry, p_W: np.ndarray) -> tuple[float, float]:

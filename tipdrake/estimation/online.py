@@ -123,6 +123,12 @@ class OnlineEstimator:
         self._rest_n = 0
         self._rest_tilt = 0.0
         self._rest_m2 = 0.0
+        # Welford's count, mean and sum of squares of the raw tag frames out of contact: a
+        # frame's noise, which the eta floor keeps between the trigger and the watchdog.
+        self._frame_n = 0
+        self._frame_mean = 0.0
+        self._frame_m2 = 0.0
+        self._frame_last = math.nan
         self.contact = False
         self.contact_since = math.nan
         self.tipping = False
@@ -210,6 +216,12 @@ class OnlineEstimator:
         if tag_visible and theta == theta:
             self.theta = theta
             self._tilt_age = tilt_age
+            if theta != self._frame_last and not self.contact and not self.retract:
+                self._frame_n += 1
+                delta = theta - self._frame_mean
+                self._frame_mean += delta / self._frame_n
+                self._frame_m2 += delta * (theta - self._frame_mean)
+            self._frame_last = theta
             if self._slow_tilt == self._slow_tilt:
                 self._slow_tilt += beta * (theta - self._slow_tilt)
             else:
@@ -282,7 +294,11 @@ class OnlineEstimator:
         sd = math.sqrt(self._noise_m2 / (n - 1)) if n > 1 else 0.0
         alpha = 1.0 - math.exp(-dt / c.force_tau_s)
         noise = sd * math.sqrt(alpha / (2.0 - alpha)) / self.f_max if self.f_max > 0 else 0.0
-        floor = eta_floor(theta_star, speed, 1.0 / lever, c.envelope, noise, self._tilt_age)
+        m = self._frame_n
+        tilt_sd = math.sqrt(self._frame_m2 / (m - 1)) if m > 1 else 0.0
+        floor = eta_floor(
+            theta_star, speed, 1.0 / lever, c.envelope, noise, self._tilt_age, tilt_sd
+        )
         self.eta_floor = min(floor, MAX_ETA_FLOOR)
         self.eta_applied = max(c.eta, self.eta_floor)
 
