@@ -180,19 +180,24 @@ def test_no_retract_is_refused(nominal):
 
 def test_logged_tilt_age_removes_the_camera_latency_from_the_estimate():
     """Frames dated at capture (t - tilt_age): a 150 ms camera gives the 30 ms camera's
-    estimate; without the column the same latency biases the mass."""
+    estimate; without the column the latency is calibrated from the data and dates them."""
 
     def fit(latency_s: float, log_age: bool):
         cfg = SyntheticConfig(
             speed=0.01, tilt=TiltNoiseConfig(latency_s=latency_s), log_tilt_age=log_age
         )
-        return estimate(make_trial(SyntheticObject(), cfg, seed=2)).combined
+        return estimate(make_trial(SyntheticObject(), cfg, seed=2))
 
     fast, slow = fit(0.03, True), fit(0.15, True)
-    assert slow.mass == pytest.approx(fast.mass, rel=5e-4)
-    assert slow.z_c == pytest.approx(fast.z_c, rel=5e-4)
+    assert slow.combined.mass == pytest.approx(fast.combined.mass, rel=5e-4)
+    assert slow.combined.z_c == pytest.approx(fast.combined.z_c, rel=5e-4)
+    assert slow.tilt_latency_s == pytest.approx(0.15, abs=0.002)  # as logged, to a sample
     undated = fit(0.15, False)
-    assert abs(undated.mass / fast.mass - 1) > 4 * abs(slow.mass / fast.mass - 1)
+    assert undated.tilt_latency_s == pytest.approx(0.15, abs=0.02)
+    assert any(n.startswith("tag latency not logged: calibrated at") for n in undated.notes)
+    assert undated.to_json()["tilt_latency_s"] == undated.tilt_latency_s
+    assert undated.combined.mass == pytest.approx(fast.combined.mass, rel=5e-4)
+    assert undated.combined.z_c == pytest.approx(fast.combined.z_c, rel=5e-4)
 
 
 def test_an_ideal_tag_that_repeats_its_rest_reading_still_pins_the_tilt_zero():

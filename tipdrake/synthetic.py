@@ -19,7 +19,7 @@ push and retract, as on the real rig.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -72,6 +72,46 @@ class SyntheticConfig:
     log_quaternion: bool = False
     log_tilt_age: bool = False  # write the tilt's age (latency + hold) as the log's tilt_age
     gravity: float = STANDARD_GRAVITY
+
+
+@dataclass
+class RealRigTag:
+    """A real rig's tag tracker, as measured on recordings from the paper's IRB120 rig
+    (shared/reference/real-rig.md). Each field is the range a trial's value is drawn from,
+    uniformly, by `real_rig_config`; a range of one value fixes it. The defaults are the
+    measured ranges; the clean SyntheticConfig stays the default elsewhere.
+
+    The camera runs at 30 fps and about 25 frames/s reach the log (drops); its latency,
+    capture to log, is 85-130 ms and not logged; a frame's noise is 0.02-0.03 deg RMS (0.1
+    on a heavy object far in the image); the rest zero differs by up to 0.1 deg before and
+    after a trial.
+    """
+
+    latency_s: tuple[float, float] = (0.085, 0.130)
+    log_latency: bool = False  # write tilt_age, as a rig that logs its frame times would
+    sd_deg: tuple[float, float] = (0.02, 0.03)
+    rate_hz: float = 30.0
+    delivered_hz: float = 25.0  # frames per second that reach the log
+    zero_offset_deg: float = 0.1
+
+
+def real_rig_config(
+    rng: np.random.Generator,
+    tag: RealRigTag | None = None,
+    base: SyntheticConfig | None = None,
+) -> SyntheticConfig:
+    """`base` (default SyntheticConfig()) with one draw of a real rig's tag tracker."""
+    tag = tag or RealRigTag()
+    base = base or SyntheticConfig()
+    tilt = TiltNoiseConfig(
+        rate_hz=tag.rate_hz,
+        sd_deg=float(rng.uniform(*tag.sd_deg)),
+        zero_offset_deg=tag.zero_offset_deg,
+        latency_s=float(rng.uniform(*tag.latency_s)),
+        drop_prob=1.0 - tag.delivered_hz / tag.rate_hz,
+        flip_prob=base.tilt.flip_prob,
+    )
+    return replace(base, tilt=tilt, log_tilt_age=tag.log_latency)
 
 
 def _contact_state(obj: SyntheticObject, x: float, h: float, s: float, g: float, d: float):

@@ -22,6 +22,7 @@ from tipdrake.estimation.conditioning import (
     smooth_derivative,
 )
 from tipdrake.estimation.fit import FitData, FitResult, fit_models, linear_estimate
+from tipdrake.estimation.latency import MAX_LATENCY_S, LatencyEstimate, calibrate_latency
 from tipdrake.estimation.segmentation import Segmentation, segment, white_noise_sd
 from tipdrake.estimation.tilt import ContactPrior, refine_tilt, tag_frames
 from tipdrake.mechanics import cross, face_tangent, pivot_torque, theta_star
@@ -69,6 +70,9 @@ class Estimate:
     eta: float | None = None
     fit_ms: float = float("nan")
     max_theta: float = float("nan")
+    # s, the tag's latency: the logged tilt_age's median at its frames, or the calibrated
+    # one when the log has no tilt_age (NaN: neither).
+    tilt_latency_s: float = float("nan")
     notes: list[str] = field(default_factory=list)
     # Conditioned series for plots (full length of the trial).
     series: dict = field(default_factory=dict, repr=False)
@@ -120,6 +124,8 @@ class Estimate:
                 "max_theta": _num(self.max_theta),
             }
         )
+        if np.isfinite(self.tilt_latency_s):
+            out["tilt_latency_s"] = float(self.tilt_latency_s)
         if self.notes:
             out["notes"] = list(self.notes)
         return out
@@ -193,12 +199,25 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     # A frame is dated when it was captured: a camera's latency would otherwise lag the tag
     # behind the kinematic tilt it anchors (0.6 % on the box at eta 0.5 for 30 ms).
     t_fr, th_fr = trial.t[frames], trial.theta[frames]
-    if trial.tilt_age is not None:
-        t_fr = t_fr - trial.tilt_age[frames]
     margin = 0.2
 
     def at_rest(times: np.ndarray) -> np.ndarray:
         return (times < t[seg.contact[0]] - margin) | (times > t[seg.contact[1] - 1] + margin)
+
+    prior = _standoff_at_touch(trial, geometry, seg, t)
+    if trial.tilt_age is not None:
+        t_fr = t_fr - trial.tilt_age[frames]
+        arrivals = trial.tilt_age[frames]
+        out.tilt_latency_s = float(np.median(arrivals)) if len(arrivals) else float("nan")
+    else:
+        latency = _calibrate_latency(t_fr, th_fr, at_rest(t_fr), seg, t, p_O, normal, prior)
+        if latency is not None:
+            t_fr = t_fr - latency.latency_s
+            out.tilt_latency_s = latency.latency_s
+            out.notes.append(
+                f"tag latency not logged: calibrated at {1e3 * latency.latency_s:.0f} ms "
+                f"(+- {1e3 * latency.se_s:.0f}) against the contact kinematics"
+            )
 
     rest = at_rest(t_fr)
     tip_fr = ((t_fr >= t[seg.push[0]]) & (t_fr < t[seg.push[1] - 1])) | (
@@ -215,7 +234,6 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     fresh_grid = block_all(trial.fresh, block)
     theta_fill = np.interp(trial.t, t_fr, th_fr) if len(frames) else np.zeros(len(trial))
     fallback = smooth(block_mean(theta_fill, block), rate, fl)
-    prior = _standoff_at_touch(trial, geometry, seg, t)
     tilt = refine_tilt(
         t_fr, th_fr, rest, tip_fr, t, p_O[:, 0], p_O[:, 2], normal, fallback, prior, rest_count
     )
@@ -311,6 +329,37 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     c.cov = c.cov + np.outer(shift, shift)
     if c.z_c <= 1.01e-5 or c.mass <= 1.01e-5:
         raise Refused("fit ran into its bounds (non-physical mass or CoM height)")
+
+
+def _calibrate_latency(
+    t_fr: np.ndarray,
+    th_fr: np.ndarray,
+    rest: np.ndarray,
+    seg: Segmentation,
+    t: np.ndarray,
+    p_O: np.ndarray,
+    normal: np.ndarray,
+    prior: ContactPrior | None,
+) -> LatencyEstimate | None:
+    """The tag latency from the frames logged while in contact (and up to MAX_LATENCY_S
+    after it, as they were captured earlier), zeroed at rest, against the kinematics with
+    the loading ramp's standoff and compliance (or the frames' own median standoff)."""
+    offset = float(np.median(th_fr[rest])) if rest.any() else 0.0
+    y = th_fr - offset
+    span = (t_fr >= t[seg.contact[0]]) & (t_fr <= t[seg.contact[1] - 1] + MAX_LATENCY_S)
+    if prior is not None:
+        standoff, compliance = prior.standoff, prior.compliance
+    else:
+        x = np.interp(t_fr[span], t, p_O[:, 0])
+        z = np.interp(t_fr[span], t, p_O[:, 2])
+        tipping = y[span] > MIN_TILT
+        if tipping.sum() < 20:
+            return None
+        rho, base = np.hypot(x[tipping], z[tipping]), np.arctan2(x[tipping], z[tipping])
+        standoff, compliance = float(np.median(rho * np.sin(y[span][tipping] - base))), 0.0
+    return calibrate_latency(
+        t_fr[span], y[span], t, p_O[:, 0], p_O[:, 2], normal, standoff, compliance
+    )
 
 
 def _standoff_at_touch(
