@@ -52,6 +52,8 @@ class TrialMeta:
     object: str | None = None
     truth: dict | None = None  # {"mass": kg, "z_c": m}
     tool_mass: float | None = None  # kg beyond the F/T's measuring point
+    com_xy_sd: float | None = None  # m, 1 SD of com_xy per horizontal axis
+    pivot_sd: float | None = None  # m, 1 SD of pivot.point per axis
     extra: dict = field(default_factory=dict)  # unknown keys, kept for round trips
 
     def geometry(self) -> PivotGeometry:
@@ -78,6 +80,9 @@ class TrialMeta:
             out["truth"] = self.truth
         if self.tool_mass is not None:
             out["tool_mass"] = self.tool_mass
+        for key in ("com_xy_sd", "pivot_sd"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
         return out
 
 
@@ -173,7 +178,8 @@ def read_meta(json_path: Path) -> TrialMeta:
         not isinstance(tool_mass, (int, float)) or not math.isfinite(tool_mass) or tool_mass <= 0
     ):
         raise TrialFormatError(f"{where}: 'tool_mass' must be a positive number (kg)")
-    known = {"format", "gravity", "pivot", "com_xy", "eta", "object", "truth", "tool_mass"}
+    sds = {key: _prior_sd(data, key, where) for key in ("com_xy_sd", "pivot_sd")}
+    known = {"format", "gravity", "pivot", "com_xy", "eta", "object", "truth", "tool_mass", *sds}
     meta = TrialMeta(
         pivot_point=point,
         pivot_axis=axis / np.linalg.norm(axis),
@@ -183,6 +189,7 @@ def read_meta(json_path: Path) -> TrialMeta:
         object=data.get("object"),
         truth=truth,
         tool_mass=None if tool_mass is None else float(tool_mass),
+        **sds,
         extra={k: v for k, v in data.items() if k not in known},
     )
     if meta.geometry().d <= 0:
@@ -191,6 +198,18 @@ def read_meta(json_path: Path) -> TrialMeta:
             "(d must be > 0: check the pivot axis orientation)"
         )
     return meta
+
+
+def _prior_sd(data: dict, key: str, where: str) -> float | None:
+    """An optional prior's 1 SD (m): a finite number >= 0, or absent."""
+    value = data.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+        raise TrialFormatError(f"{where}: '{key}' must be a non-negative number (m, 1 SD)")
+    if not math.isfinite(value):
+        raise TrialFormatError(f"{where}: '{key}' must be a non-negative number (m, 1 SD)")
+    return float(value)
 
 
 def read_trial(path: str | os.PathLike) -> Trial:

@@ -262,9 +262,10 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
 
     usable = fresh_grid if tilt.source == "tag" else np.ones(len(t), bool)
     systematic = [
-        (s_i, float(se))
+        (s_i, float(se), 0.0)
         for s_i, se in zip(_baseline_sensitivity(geometry, p).T, seg.baseline_se, strict=True)
     ]
+    systematic += _prior_sources(trial.meta, geometry, force, len(t))
     slope = _model_slope(theta, tau, seg)
     systematic.append(
         (
@@ -272,12 +273,13 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
             tilt.zero_se
             if tilt.source == "kinematic"
             else tilt.tag_noise / np.sqrt(max(1, int(rest.sum()))),
+            0.0,
         )
     )
     if tilt.source == "kinematic" and np.isfinite(tilt.standoff_se):
         rho = np.hypot(p_O[:, 0], p_O[:, 2])
         u = np.clip(tilt.standoff, -0.999 * rho, 0.999 * rho)
-        systematic.append((slope / np.sqrt(rho**2 - u**2), tilt.standoff_se))
+        systematic.append((slope / np.sqrt(rho**2 - u**2), tilt.standoff_se, 0.0))
     # I theta'': the tilt's second derivative, from the kinematic tilt (smooth: encoders);
     # a tag tilt's second derivative is noise, so without it the term is left out.
     theta_ddot = None
@@ -489,6 +491,24 @@ def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
     ra = np.argsort(np.argsort(a)).astype(float)
     rb = np.argsort(np.argsort(b)).astype(float)
     return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def _prior_sources(meta, geometry, force: np.ndarray, n: int) -> list:
+    """The declared priors' uncertainties as error sources of the fit (FitData.systematic).
+
+    com_xy_sd (1 SD per horizontal axis): the CoM along the push moves d the other way.
+    pivot_sd (1 SD per axis): the pivot along the push moves d with it and every sample's
+    lever, up it moves the levers only; along its own axis it changes nothing."""
+    out = []
+    if meta.com_xy_sd:
+        out.append((np.zeros(n), float(meta.com_xy_sd), -1.0))
+    if meta.pivot_sd:
+        # tau = axis . ((p - pivot) x F): d tau / d pivot = -(F x axis).
+        per_pivot = -np.cross(force, geometry.axis)
+        u = geometry.push_direction
+        out.append((per_pivot @ u, float(meta.pivot_sd), 1.0))
+        out.append((per_pivot[:, 2], float(meta.pivot_sd), 0.0))
+    return out
 
 
 def _baseline_sensitivity(geometry, p_W: np.ndarray) -> np.ndarray:

@@ -40,8 +40,10 @@ class FitData:
     theta: np.ndarray  # (n,) rad
     tau: np.ndarray  # (n,) N m, measured torque about the pivot axis
     f_t: np.ndarray  # (n,) N, measured force along the face
-    systematic: list[tuple[np.ndarray, float]] = field(default_factory=list)
-    # each: (d tau_measured / d error, per sample), standard error of that error source
+    systematic: list[tuple[np.ndarray, float, float]] = field(default_factory=list)
+    # each: (d tau_measured / d error, per sample), the standard error of that error source,
+    # and d d / d error: a source that moves the CoM's distance d from the pivot (a prior)
+    # also rescales the fit's (m, z_c) = (a / (g d), b / a d) at fixed data.
     theta_ddot: np.ndarray | None = None  # (n,) rad/s^2: fit the inertia term I theta''
     # I = (1 + ratio) m (d^2 + z_c^2) instead of a free I; its standard error joins the CI.
     inertia_ratio: float | None = None
@@ -52,7 +54,7 @@ class FitData:
             self.theta[mask],
             self.tau[mask],
             self.f_t[mask],
-            [(s[mask], se) for s, se in self.systematic],
+            [(s[mask], se, dd) for s, se, dd in self.systematic],
             None if self.theta_ddot is None else self.theta_ddot[mask],
             self.inertia_ratio,
             self.inertia_ratio_se,
@@ -285,13 +287,16 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
         cov = JtJ_inv * s2 * tau_int
         # Systematic sources: a known error e shifts tau_measured by sens * e; the fit's
         # parameters then move by (J^T J)^-1 J^T (sens * e) (least squares is linear there).
-        systematic = [(sens[p.inliers], se) for sens, se in p.data.systematic]
+        systematic = [(sens[p.inliers], se, dd) for sens, se, dd in p.data.systematic]
         if p.data.tied_inertia:  # d tau / d ratio
             tdd = p.data.theta_ddot[p.inliers]
-            systematic.append((x[0] * (d2 + x[1] ** 2) * tdd, p.data.inertia_ratio_se))
-        for sens, se in systematic:
+            systematic.append((x[0] * (d2 + x[1] ** 2) * tdd, p.data.inertia_ratio_se, 0.0))
+        # m = a / (g d) and z_c = b / (g m) = (b / a) d: a change of d at fixed (a, b).
+        per_d = np.zeros(len(x))
+        per_d[:2] = -x[0] / d, x[1] / d
+        for sens, se, dd in systematic:
             if np.isfinite(se) and se > 0:
-                shift = JtJ_inv @ (J.T @ sens)
+                shift = JtJ_inv @ (J.T @ sens) + dd * per_d
                 cov = cov + np.outer(shift, shift) * se**2
         results.append(
             FitResult(
