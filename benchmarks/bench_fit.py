@@ -1,5 +1,6 @@
 """Median wall time of one full offline estimate (conditioning, segmentation, kinematic
-tilt, push + retract + combined fits, confidence intervals) on a 10 s, 500 Hz trial.
+tilt, push + retract + combined fits, confidence intervals) on a 10 s, 500 Hz trial: a
+clean one, and a real rig's (its tag's latency not logged, so the estimate calibrates it).
 
     python benchmarks/bench_fit.py [--repeat 200]
 
@@ -18,7 +19,12 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from tipdrake.estimation.estimate import estimate  # noqa: E402
-from tipdrake.synthetic import SyntheticConfig, SyntheticObject, make_trial  # noqa: E402
+from tipdrake.synthetic import (  # noqa: E402
+    SyntheticConfig,
+    SyntheticObject,
+    make_trial,
+    real_rig_config,
+)
 
 
 def main() -> None:
@@ -26,21 +32,30 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=200)
     args = parser.parse_args()
     # The paper's box, pushed at 12 mm/s to eta = 0.5: a 10 s log at 500 Hz.
-    trial = make_trial(SyntheticObject(name="box"), SyntheticConfig(eta=0.5, speed=0.012), seed=0)
+    box, config = SyntheticObject(name="box"), SyntheticConfig(eta=0.5, speed=0.012)
+    rig = real_rig_config(np.random.default_rng(0), base=config)
+    for label, trial in (
+        ("clean", make_trial(box, config, seed=0)),
+        (f"real-rig tag, {1e3 * rig.tilt.latency_s:.0f} ms unlogged", make_trial(box, rig, seed=0)),
+    ):
+        _time(label, trial, args.repeat)
+
+
+def _time(label: str, trial, repeat: int) -> None:
     for _ in range(5):
         est = estimate(trial)
     assert est.ok, est.reason
     wall, cpu = [], []
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         t0, c0 = time.perf_counter(), time.process_time()
         estimate(trial)
         wall.append((time.perf_counter() - t0) * 1e3)
         cpu.append((time.process_time() - c0) * 1e3)
     wall, cpu = np.array(wall), np.array(cpu)
     print(
-        f"full estimate of a {trial.t[-1] - trial.t[0]:.1f} s, {len(trial)}-sample trial: "
-        f"median {np.median(wall):.2f} ms wall (p90 {np.quantile(wall, 0.9):.2f} ms), "
-        f"{np.median(cpu):.2f} ms CPU ({args.repeat} runs, {os.cpu_count()} cores, one "
+        f"{label}: full estimate of a {trial.t[-1] - trial.t[0]:.1f} s, {len(trial)}-sample "
+        f"trial: median {np.median(wall):.2f} ms wall (p90 {np.quantile(wall, 0.9):.2f} ms), "
+        f"{np.median(cpu):.2f} ms CPU ({repeat} runs, {os.cpu_count()} cores, one "
         f"thread; load average {os.getloadavg()[0]:.1f})"
     )
 
