@@ -106,7 +106,7 @@ def test_csv_validation_errors(log, name, edit, message):
 JSON_ERRORS = [
     ("zero axis", lambda j: j["pivot"].update(axis=[0, 0, 0]), "zero length"),
     ("format", lambda j: j.update(format="other/2"), "'format' must be"),
-    ("no com", lambda j: j.pop("com_xy"), "'com_xy'"),
+    ("bad com", lambda j: j.update(com_xy=[0.6]), "'com_xy'"),
     ("bad point", lambda j: j["pivot"].update(point=[0, 1]), "pivot.point"),
     ("com beyond pivot", lambda j: j.update(com_xy=[0.7, 0.0]), "d must be > 0"),
     ("tool mass", lambda j: j.update(tool_mass=-0.3), "'tool_mass' must be"),

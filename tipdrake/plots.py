@@ -55,7 +55,7 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
             label=f"{name} data",
         )
     fits = [(n, getattr(est, n)) for n in ("push", "retract", "combined")]
-    if est.truth is not None:
+    if est.truth is not None and not est.moments_only:
         from types import SimpleNamespace
 
         d = est.combined.d if est.combined else (est.push.d if est.push else None)
@@ -82,8 +82,7 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
             ls,
             color=PHASE_COLORS[name],
             lw=1.6 if name == "combined" else 1.0,
-            label=f"{name}: m={r.mass:.3f} kg, z_c={100 * r.z_c:.2f} cm, "
-            f"θ*={np.rad2deg(r.theta_star):.2f}°",
+            label=_fit_label(est, name, r),
         )
     if est.combined is not None:
         lo, hi = np.rad2deg(est.combined.theta_star_ci95)
@@ -102,7 +101,11 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
     ax_t.set_xlabel("time (s)")
     ax_t.set_ylabel("force (N)", color="tab:purple")
     ax2 = ax_t.twinx()
-    ax2.plot(t, theta_deg, color="tab:orange", lw=1, label=f"θ ({s['tilt_source']})")
+    tilt_label = f"θ ({s['tilt_source']}"
+    if np.isfinite(est.tilt_latency_s):
+        tilt_label += f", tag latency {1e3 * est.tilt_latency_s:.0f} ms"
+    ax2.plot(t, theta_deg, color="tab:orange", lw=1, label=tilt_label + ")")
+    ax2.legend(fontsize=7, loc="lower right")
     ax2.set_ylabel("tilt θ (deg)", color="tab:orange")
     for name in ("push", "retract"):
         a, b = s[name]
@@ -111,3 +114,12 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
     ax_t.grid(alpha=0.3)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def _fit_label(est: Estimate, name: str, r) -> str:
+    """A fit's legend entry: m and z_c, or without com_xy the moments m d and m z_c."""
+    theta = f"θ*={np.rad2deg(r.theta_star):.2f}°"
+    if est.moments_only and name != "truth":
+        m = est.moments(r)
+        return f"{name}: m·d={m['m_d']:.4f} kg m, m·z_c={m['m_z_c']:.4f} kg m², {theta}"
+    return f"{name}: m={r.mass:.3f} kg, z_c={100 * r.z_c:.2f} cm, {theta}"

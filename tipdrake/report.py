@@ -21,6 +21,8 @@ def estimate_table(est: Estimate, label: str = "") -> str:
         lines.append(f"status: REFUSED — {est.reason}")
         lines.extend(f"note: {n}" for n in est.notes)
         return "\n".join(lines)
+    if est.moments_only:
+        return _moments_table(est, lines)
     head = f"{'':<10} {'mass (kg)':<26} {'z_c (cm)':<26} {'theta* (deg)':<24}"
     lines.append(head)
     for name in ("push", "retract", "combined"):
@@ -49,6 +51,24 @@ def estimate_table(est: Estimate, label: str = "") -> str:
         f"{1e3 * est.combined.friction_arm:.1f} mm   fit {est.fit_ms:.1f} ms"
     )
     lines.append(tail)
+    lines.extend(f"note: {n}" for n in est.notes)
+    return "\n".join(lines)
+
+
+def _moments_table(est: Estimate, lines: list[str]) -> str:
+    """Without com_xy: the moments m d and m z_c and theta*, by phase."""
+    lines.append(f"{'':<10} {'m d (kg m)':<26} {'m z_c (kg m^2)':<26} {'theta* (deg)':<24}")
+    for name in ("push", "retract", "combined"):
+        r = getattr(est, name)
+        m = est.moments(r)
+        md, mz = f"{m['m_d']:.5f}", f"{m['m_z_c']:.5f}"
+        t = f"{np.rad2deg(r.theta_star):.3f}"
+        if name == "combined":
+            md += " " + _ci(m["m_d_ci95"], 1.0, "{:.5f}")
+            mz += " " + _ci(m["m_z_c_ci95"], 1.0, "{:.5f}")
+            t += " " + _ci(r.theta_star_ci95, 180 / np.pi, "{:.2f}")
+        lines.append(f"{name:<10} {md:<26} {mz:<26} {t:<24}")
+    lines.append(f"F_max {est.f_max:.3f} N   max tilt {np.rad2deg(est.max_theta):.2f} deg")
     lines.extend(f"note: {n}" for n in est.notes)
     return "\n".join(lines)
 

@@ -38,6 +38,7 @@ QUAT = ("qw", "qx", "qy", "qz")
 TORQUE = ("tx", "ty", "tz")
 PHASES = ("approach", "push", "retract", "hold")
 MIN_CONTACT_SAMPLES = 20
+UNKNOWN_D = 1.0  # m, the stand-in for d when com_xy is not known (TrialMeta.geometry)
 
 
 @dataclass
@@ -46,7 +47,7 @@ class TrialMeta:
 
     pivot_point: np.ndarray
     pivot_axis: np.ndarray
-    com_xy: np.ndarray
+    com_xy: np.ndarray | None  # None: not known (the estimate then gives the moments only)
     gravity: float = STANDARD_GRAVITY
     eta: float | None = None
     object: str | None = None
@@ -57,7 +58,15 @@ class TrialMeta:
     extra: dict = field(default_factory=dict)  # unknown keys, kept for round trips
 
     def geometry(self) -> PivotGeometry:
-        return PivotGeometry(self.pivot_point, self.pivot_axis, self.com_xy, self.gravity)
+        """The pivot geometry; without com_xy, a CoM UNKNOWN_D behind the pivot stands in,
+        so that a fit's "mass" is m d / UNKNOWN_D and its "z_c" is z_c UNKNOWN_D / d: the
+        moments, which are all one push can tell without d."""
+        com_xy = self.com_xy
+        if com_xy is None:
+            axis = np.asarray(self.pivot_axis, dtype=float)
+            u = np.cross(axis / np.linalg.norm(axis), [0.0, 0.0, 1.0])
+            com_xy = np.asarray(self.pivot_point, dtype=float)[:2] - UNKNOWN_D * u[:2]
+        return PivotGeometry(self.pivot_point, self.pivot_axis, com_xy, self.gravity)
 
     def to_json(self) -> dict:
         out = dict(self.extra)
@@ -69,9 +78,10 @@ class TrialMeta:
                     "point": [float(v) for v in self.pivot_point],
                     "axis": [float(v) for v in self.pivot_axis],
                 },
-                "com_xy": [float(v) for v in self.com_xy],
             }
         )
+        if self.com_xy is not None:
+            out["com_xy"] = [float(v) for v in self.com_xy]
         if self.eta is not None:
             out["eta"] = self.eta
         if self.object is not None:
@@ -158,9 +168,7 @@ def read_meta(json_path: Path) -> TrialMeta:
         raise TrialFormatError(f"{where}: 'pivot.axis' has zero length")
     if abs(axis[2]) > 1e-3 * np.linalg.norm(axis):
         raise TrialFormatError(f"{where}: 'pivot.axis' must be horizontal (z component 0)")
-    if "com_xy" not in data:
-        raise TrialFormatError(f"{where}: 'com_xy' (planar CoM at rest) is required")
-    com_xy = _vector(data["com_xy"], 2, "'com_xy'", where)
+    com_xy = _vector(data["com_xy"], 2, "'com_xy'", where) if "com_xy" in data else None
     gravity = data.get("gravity", STANDARD_GRAVITY)
     if not isinstance(gravity, (int, float)) or not math.isfinite(gravity) or gravity <= 0:
         raise TrialFormatError(f"{where}: 'gravity' must be a positive number")
@@ -192,7 +200,7 @@ def read_meta(json_path: Path) -> TrialMeta:
         **sds,
         extra={k: v for k, v in data.items() if k not in known},
     )
-    if meta.geometry().d <= 0:
+    if com_xy is not None and meta.geometry().d <= 0:
         raise TrialFormatError(
             f"{where}: 'com_xy' lies on or beyond the pivot line along the push "
             "(d must be > 0: check the pivot axis orientation)"

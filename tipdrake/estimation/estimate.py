@@ -21,7 +21,7 @@ from tipdrake.estimation.conditioning import (
     smooth,
     smooth_derivative,
 )
-from tipdrake.estimation.fit import FitData, FitResult, fit_models, linear_estimate
+from tipdrake.estimation.fit import Z95, FitData, FitResult, fit_models, linear_estimate
 from tipdrake.estimation.latency import MAX_LATENCY_S, LatencyEstimate, calibrate_latency
 from tipdrake.estimation.segmentation import Segmentation, segment, white_noise_sd
 from tipdrake.estimation.tilt import ContactPrior, refine_tilt, tag_frames
@@ -73,6 +73,10 @@ class Estimate:
     # s, the tag's latency: the logged tilt_age's median at its frames, or the calibrated
     # one when the log has no tilt_age (NaN: neither).
     tilt_latency_s: float = float("nan")
+    # Without com_xy, one push fixes only m d and m z_c (and theta*): the fits' mass and z_c
+    # are then those moments over the stand-in d (trial.UNKNOWN_D), and the output gives the
+    # moments with their intervals, mass and z_c as null.
+    moments_only: bool = False
     notes: list[str] = field(default_factory=list)
     # Conditioned series for plots (full length of the trial).
     series: dict = field(default_factory=dict, repr=False)
@@ -81,8 +85,25 @@ class Estimate:
     def ok(self) -> bool:
         return self.status == "ok"
 
+    def moments(self, r: FitResult | None = None) -> dict | None:
+        """m d (kg m) and m z_c (kg m^2) of a fit (the combined by default), with their 95 %
+        intervals from its covariance: what the data fix whatever d is."""
+        r = r or self.combined
+        if r is None:
+            return None
+        m, z, cov = r.mass * r.d, r.mass * r.z_c, r.cov_fixed_d
+        sd_md = float(np.sqrt(cov[0, 0])) * r.d
+        grad = np.array([r.z_c, r.mass])  # d (m z) / d (m, z)
+        sd_mz = float(np.sqrt(grad @ cov @ grad))
+        return {
+            "m_d": m,
+            "m_d_ci95": [m - Z95 * sd_md, m + Z95 * sd_md],
+            "m_z_c": z,
+            "m_z_c_ci95": [z - Z95 * sd_mz, z + Z95 * sd_mz],
+        }
+
     def rel_error(self) -> dict | None:
-        if self.truth is None or self.combined is None:
+        if self.truth is None or self.combined is None or self.moments_only:
             return None
         c = self.combined
         return {
@@ -96,20 +117,26 @@ class Estimate:
         out: dict = {"status": self.status}
         if not self.ok:
             out["reason"] = self.reason
+        known = not self.moments_only
         for name in ("push", "retract"):
             r = getattr(self, name)
             if r is not None:
-                out[name] = {"mass": r.mass, "z_c": r.z_c, "theta_star": r.theta_star}
+                out[name] = {
+                    "mass": r.mass if known else None,
+                    "z_c": r.z_c if known else None,
+                    "theta_star": r.theta_star,
+                }
         if self.combined is not None:
             c = self.combined
             out["combined"] = {
-                "mass": c.mass,
-                "z_c": c.z_c,
+                "mass": c.mass if known else None,
+                "z_c": c.z_c if known else None,
                 "theta_star": c.theta_star,
-                "mass_ci95": list(c.mass_ci95),
-                "z_c_ci95": list(c.z_c_ci95),
+                "mass_ci95": list(c.mass_ci95) if known else None,
+                "z_c_ci95": list(c.z_c_ci95) if known else None,
                 "theta_star_ci95": list(c.theta_star_ci95),
             }
+            out["moments"] = self.moments()
         if self.truth is not None:
             out["truth"] = dict(self.truth)
         rel = self.rel_error()
@@ -149,6 +176,14 @@ def estimate(trial: Trial, settings: EstimatorSettings | None = None) -> Estimat
         truth = dict(trial.meta.truth)
         truth["theta_star"] = theta_star(geometry.d, truth["z_c"])
     result = Estimate(status="refused", truth=truth, eta=trial.meta.eta)
+    if trial.meta.com_xy is None:
+        result.moments_only = True
+        if truth is not None:
+            truth.pop("theta_star")  # needs d
+        result.notes.append(
+            "no com_xy: one push fixes only m d and m z_c (and theta*); mass and z_c need the "
+            "planar CoM (com_xy in the sidecar)"
+        )
     try:
         _run(trial, settings, result)
         result.status = "ok"
@@ -291,7 +326,8 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         f_t,
         systematic,
         theta_ddot,
-        settings.inertia_ratio if tool_mass is not None else None,
+        # The tied inertia needs d; without com_xy it is a free parameter.
+        settings.inertia_ratio if tool_mass is not None and not out.moments_only else None,
         settings.inertia_ratio_se,
     )
 
@@ -329,6 +365,7 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         raise Refused(f"fit failed: {e}") from None
     c = out.combined
     c.cov = c.cov + np.outer(shift, shift)
+    c.cov_fixed_d = c.cov_fixed_d + np.outer(shift, shift)
     if c.z_c <= 1.01e-5 or c.mass <= 1.01e-5:
         raise Refused("fit ran into its bounds (non-physical mass or CoM height)")
 

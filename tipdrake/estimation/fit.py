@@ -73,6 +73,9 @@ class FitResult:
     friction_arm: float  # m (0 and fixed when the fit has no friction term)
     inertia: float  # kg m^2 about the pivot (0 and fixed without the inertia term)
     cov: np.ndarray  # (2, 2) covariance of (m, z_c)
+    # (2, 2) the same at the declared d: the uncertainty of d moves m and z_c but not the
+    # moments m d and m z_c, which Estimate.moments takes from this one.
+    cov_fixed_d: np.ndarray
     n: int
     n_eff: float
     residual_sd: float  # N m
@@ -294,9 +297,12 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
         # m = a / (g d) and z_c = b / (g m) = (b / a) d: a change of d at fixed (a, b).
         per_d = np.zeros(len(x))
         per_d[:2] = -x[0] / d, x[1] / d
+        cov_fixed_d = cov
         for sens, se, dd in systematic:
             if np.isfinite(se) and se > 0:
-                shift = JtJ_inv @ (J.T @ sens) + dd * per_d
+                shift = JtJ_inv @ (J.T @ sens)
+                cov_fixed_d = cov_fixed_d + np.outer(shift, shift) * se**2
+                shift = shift + dd * per_d
                 cov = cov + np.outer(shift, shift) * se**2
         results.append(
             FitResult(
@@ -306,6 +312,7 @@ def fit_models(datasets: list[tuple[FitData, bool]], d: float, g: float) -> list
                 friction_arm=float(x[2]) if p.with_friction else 0.0,
                 inertia=_inertia(p.data, x, d),
                 cov=cov[:2, :2],
+                cov_fixed_d=cov_fixed_d[:2, :2],
                 n=n,
                 n_eff=n / tau_int,
                 residual_sd=float(np.sqrt(s2)),
