@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from tipdrake.estimation.online import OnlineConfig
 from tipdrake.experiments import TrialConfig, check_feasibility, run_trial
 from tipdrake.objects import models_dir
 from tipdrake.station import LoadScenario
@@ -52,8 +53,14 @@ def test_sliding_object_retracts_and_is_refused():
 
 
 def test_eta_too_small_is_caught_by_the_theta_star_watchdog():
-    """At eta = 0.001 the force trigger would fire too close to theta*: the watchdog against
-    the predicted theta* retracts first."""
-    r = _run(scenario=_scenario("box"), eta=0.001, controller="constant")
+    """At eta = 0.001 the force trigger would fire too close to theta*. With the online eta
+    floor turned off (it would raise eta: tests/test_closed_loop_envelope.py), the watchdog
+    against the predicted theta* retracts first."""
+    r = _run(
+        scenario=_scenario("box"),
+        eta=0.001,
+        controller="constant",
+        online=OnlineConfig(envelope=None),
+    )
     assert r.status == "refused" and "toppling angle" in r.reason
     assert not r.toppled and r.max_theta_true < r.theta_star_true - math.radians(0.2)

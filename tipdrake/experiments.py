@@ -268,7 +268,11 @@ def AddExperimentSystems(
     envelope = _envelope(config)
     online = config.online or OnlineConfig()
     online = dataclasses.replace(
-        online, eta=config.eta, friction_arm=FINGERTIP_RADIUS, envelope=envelope
+        online,
+        eta=config.eta,
+        friction_arm=FINGERTIP_RADIUS,
+        # The safety monitor's own envelope, unless the caller turned the floor off.
+        envelope=None if online.envelope is None else envelope,
     )
     est = builder.AddNamedSystem(
         "estimator",
