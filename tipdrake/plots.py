@@ -87,6 +87,9 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
     if est.combined is not None:
         lo, hi = np.rad2deg(est.combined.theta_star_ci95)
         ax.axvspan(lo, hi, color="0.85", zorder=0, label="θ* 95 % CI")
+    if np.isfinite(est.lift_off_tilt):
+        cut = np.rad2deg(est.lift_off_tilt)
+        ax.axvline(cut, color="0.4", ls=":", lw=1, label=f"fitted from {cut:.2f}° (lift-off)")
     ax.axhline(0, color="0.5", lw=0.6)
     ax.set_xlabel("tilt θ (deg)")
     ax.set_ylabel("torque about the pivot (N m)")

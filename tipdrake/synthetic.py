@@ -71,6 +71,10 @@ class SyntheticConfig:
     tilt: TiltNoiseConfig = field(default_factory=TiltNoiseConfig)
     log_quaternion: bool = False
     log_tilt_age: bool = False  # write the tilt's age (latency + hold) as the log's tilt_age
+    # Lift-off: the table bears this far inside the pivot edge at the onset (m), less as
+    # the tilt grows, until lift_off_tilt (rad). 0: a sharp, rigid edge.
+    lift_off_inset: float = 0.0
+    lift_off_tilt: float = 0.0
     gravity: float = STANDARD_GRAVITY
 
 
@@ -95,14 +99,34 @@ class RealRigTag:
     zero_offset_deg: float = 0.1
 
 
+@dataclass
+class RealRigSupport:
+    """A real rig's table and base: the support sits inside the pivot edge until the base
+    has lifted clear, at 2-2.5 deg on the soda bottle and the monitor (real-rig.md: the
+    torque falls below the line there). The inset at the onset, a few millimetres of a
+    compliant or rounded base, is not measured directly; 1-3 mm bends the line by as much
+    as the recordings show. Ranges as in RealRigTag."""
+
+    inset: tuple[float, float] = (0.001, 0.003)  # m
+    lift_off_deg: tuple[float, float] = (2.0, 2.5)
+
+
 def real_rig_config(
     rng: np.random.Generator,
     tag: RealRigTag | None = None,
     base: SyntheticConfig | None = None,
+    support: RealRigSupport | None = None,
 ) -> SyntheticConfig:
-    """`base` (default SyntheticConfig()) with one draw of a real rig's tag tracker."""
+    """`base` (default SyntheticConfig()) with one draw of a real rig's tag tracker and, if
+    given, of its support's lift-off."""
     tag = tag or RealRigTag()
     base = base or SyntheticConfig()
+    if support is not None:
+        base = replace(
+            base,
+            lift_off_inset=float(rng.uniform(*support.inset)),
+            lift_off_tilt=math.radians(float(rng.uniform(*support.lift_off_deg))),
+        )
     tilt = TiltNoiseConfig(
         rate_hz=tag.rate_hz,
         sd_deg=float(rng.uniform(*tag.sd_deg)),
@@ -114,8 +138,29 @@ def real_rig_config(
     return replace(base, tilt=tilt, log_tilt_age=tag.log_latency)
 
 
-def _contact_state(obj: SyntheticObject, x: float, h: float, s: float, g: float, d: float):
+def _inset(theta: float, inset: float, lift_off_tilt: float) -> float:
+    """How far inside the pivot edge the table's reaction acts (m): `inset` at the onset,
+    shrinking quadratically to 0 at lift_off_tilt, where the base has lifted clear."""
+    if inset <= 0.0 or theta >= lift_off_tilt:
+        return 0.0
+    return inset * (1.0 - theta / lift_off_tilt) ** 2
+
+
+def _contact_state(
+    obj: SyntheticObject,
+    x: float,
+    h: float,
+    s: float,
+    g: float,
+    d: float,
+    inset: float = 0.0,
+    lift_off_tilt: float = 0.0,
+):
     """(theta, N) for the ball centre at (x, h) in {O} and friction state s in [-1, 1].
+
+    With `inset`, the table bears inside the edge until lift_off_tilt (_inset): the object
+    then tips about a support `inset` nearer its CoM at the onset, and the torque lies
+    below the rigid edge's line, as on a real rig's compliant or rounded base.
 
     Scalar math on purpose: this runs once per sample in a Python loop, where numpy's
     per-call overhead would dominate.
@@ -124,7 +169,7 @@ def _contact_state(obj: SyntheticObject, x: float, h: float, s: float, g: float,
     if x <= -c0:
         return 0.0, 0.0
     mu, r = obj.mu_finger, obj.ball_radius
-    f_tip = obj.mass * g * d / (h - mu * s * obj.face_offset)
+    f_tip = obj.mass * g * (d - _inset(0.0, inset, lift_off_tilt)) / (h - mu * s * obj.face_offset)
     n_ramp = obj.k_contact * (x + c0)
     if n_ramp <= f_tip:
         return 0.0, n_ramp
@@ -139,7 +184,8 @@ def _contact_state(obj: SyntheticObject, x: float, h: float, s: float, g: float,
         qx, qz = x + r * c, h - r * sn  # contact point: ball centre + r * inward normal
         arm_n = qz * c + qx * sn  # e . (q x n_in), n_in = (cos, -sin)
         arm_t = qz * sn - qx * c  # e . (q x t), t = (sin, cos)
-        torque = obj.mass * g * (d * math.cos(theta) - obj.z_c * math.sin(theta))
+        lever = d - _inset(theta, inset, lift_off_tilt)
+        torque = obj.mass * g * (lever * math.cos(theta) - obj.z_c * math.sin(theta))
         n_new = max(torque / (arm_n - mu * s * arm_t), 0.0)
         if abs(n_new - n) < 1e-10:
             break
@@ -181,7 +227,9 @@ def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: i
     hold_until = cfg.hold_s
     max_steps = int(600.0 * cfg.rate_hz)
     for _ in range(max_steps):
-        theta, n = _contact_state(obj, x, h, s, g, geometry.d)
+        theta, n = _contact_state(
+            obj, x, h, s, g, geometry.d, cfg.lift_off_inset, cfg.lift_off_tilt
+        )
         if theta >= th_star:
             raise RuntimeError("synthetic trial toppled: eta too small for this object")
         f = -obj.mu_finger * s * n

@@ -23,6 +23,7 @@ from tipdrake.estimation.conditioning import (
 )
 from tipdrake.estimation.fit import Z95, FitData, FitResult, fit_models, linear_estimate
 from tipdrake.estimation.latency import MAX_LATENCY_S, LatencyEstimate, calibrate_latency
+from tipdrake.estimation.lift_off import lift_off_tilt
 from tipdrake.estimation.segmentation import Segmentation, segment, white_noise_sd
 from tipdrake.estimation.tilt import ContactPrior, refine_tilt, tag_frames
 from tipdrake.mechanics import cross, face_tangent, pivot_torque, theta_star
@@ -77,6 +78,9 @@ class Estimate:
     # are then those moments over the stand-in d (trial.UNKNOWN_D), and the output gives the
     # moments with their intervals, mass and z_c as null.
     moments_only: bool = False
+    # rad, the lowest tilt fitted: where lift-off ends, found from the data (lift_off.py),
+    # never below EstimatorSettings.min_fit_tilt (or a fifth of the range)
+    lift_off_tilt: float = float("nan")
     notes: list[str] = field(default_factory=list)
     # Conditioned series for plots (full length of the trial).
     series: dict = field(default_factory=dict, repr=False)
@@ -153,6 +157,8 @@ class Estimate:
         )
         if np.isfinite(self.tilt_latency_s):
             out["tilt_latency_s"] = float(self.tilt_latency_s)
+        if np.isfinite(self.lift_off_tilt):
+            out["lift_off_tilt"] = float(self.lift_off_tilt)
         if self.notes:
             out["notes"] = list(self.notes)
         return out
@@ -331,7 +337,15 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         settings.inertia_ratio_se,
     )
 
-    push_win, retract_win = _lifted(theta, seg, min(settings.min_fit_tilt, 0.2 * out.max_theta))
+    floor = min(settings.min_fit_tilt, 0.2 * out.max_theta)
+    cut = lift_off_tilt(theta, tau, [seg.push, seg.retract], floor)
+    out.lift_off_tilt = cut
+    if cut > floor:
+        out.notes.append(
+            f"lift-off: the torque lies below the rigid-edge model up to {np.rad2deg(cut):.2f} "
+            f"deg (the table still bears inside the pivot edge); fitted from there"
+        )
+    push_win, retract_win = _lifted(theta, seg, cut)
     out.series.update(push_fit=push_win, retract_fit=retract_win)
     push_sel = np.arange(*push_win)[usable[push_win[0] : push_win[1]]]
     retract_sel = np.arange(*retract_win)[usable[retract_win[0] : retract_win[1]]]
