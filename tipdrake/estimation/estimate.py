@@ -372,14 +372,21 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         # tipping is fitted: the shift when the ends of each phase (onset, reversal) are
         # left out is added to the interval as one more standard error. The linear solution
         # of both windows measures that shift for a fraction of a full refit's cost.
-        shift = linear_estimate(data.subset(trimmed), d, g) - linear_estimate(
-            data.subset(both), d, g
-        )
+        base = linear_estimate(data.subset(both), d, g)
+        shifts = [linear_estimate(data.subset(trimmed), d, g) - base]
+        # Lift-off that lasts most of a short tilt range cannot be told from the line: the
+        # shift when the lower half of what is left above the cut is left out too is one
+        # more standard error, large exactly when the range is short.
+        upper = both[theta[both] >= cut + 0.5 * (out.max_theta - cut)]
+        in_push = upper < seg.push[1]
+        if min(in_push.sum(), (~in_push).sum()) >= MIN_FIT_SAMPLES:
+            shifts.append(linear_estimate(data.subset(upper), d, g) - base)
     except (ValueError, np.linalg.LinAlgError) as e:
         raise Refused(f"fit failed: {e}") from None
     c = out.combined
-    c.cov = c.cov + np.outer(shift, shift)
-    c.cov_fixed_d = c.cov_fixed_d + np.outer(shift, shift)
+    for shift in shifts:
+        c.cov = c.cov + np.outer(shift, shift)
+        c.cov_fixed_d = c.cov_fixed_d + np.outer(shift, shift)
     if c.z_c <= 1.01e-5 or c.mass <= 1.01e-5:
         raise Refused("fit ran into its bounds (non-physical mass or CoM height)")
 
