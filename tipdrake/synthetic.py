@@ -75,6 +75,12 @@ class SyntheticConfig:
     # the tilt grows, until lift_off_tilt (rad). 0: a sharp, rigid edge.
     lift_off_inset: float = 0.0
     lift_off_tilt: float = 0.0
+    # A body that is not rigid on a fixed edge: its rotation centre moves along the push and
+    # up by `pivot_drift` (m), in proportion to the tilt until `pivot_drift_tilt` (rad), and
+    # it yaws about the vertical by `yaw_per_tilt` rad per rad of tilt (in the quaternions).
+    pivot_drift: tuple[float, float] = (0.0, 0.0)
+    pivot_drift_tilt: float = math.radians(4.5)
+    yaw_per_tilt: float = 0.0
     gravity: float = STANDARD_GRAVITY
 
 
@@ -226,11 +232,19 @@ def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: i
     peak = 0.0
     hold_until = cfg.hold_s
     max_steps = int(600.0 * cfg.rate_hz)
+    theta = 0.0
+    drifts = cfg.pivot_drift != (0.0, 0.0)
     for _ in range(max_steps):
+        body, ox, oz = obj, 0.0, 0.0
+        if drifts:
+            # The rotation centre where the previous sample left it (a smooth path).
+            share = min(theta / cfg.pivot_drift_tilt, 1.0)
+            ox, oz = cfg.pivot_drift[0] * share, cfg.pivot_drift[1] * share
+            body = replace(obj, z_c=obj.z_c - oz, face_offset=obj.face_offset + ox)
         theta, n = _contact_state(
-            obj, x, h, s, g, geometry.d, cfg.lift_off_inset, cfg.lift_off_tilt
+            body, x - ox, h - oz, s, g, geometry.d + ox, cfg.lift_off_inset, cfg.lift_off_tilt
         )
-        if theta >= th_star:
+        if theta >= (theta_star(geometry.d + ox, body.z_c) if drifts else th_star):
             raise RuntimeError("synthetic trial toppled: eta too small for this object")
         f = -obj.mu_finger * s * n
         c, sn = math.cos(theta), math.sin(theta)
@@ -291,7 +305,7 @@ def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: i
     theta_log, visible, frame_id, age = _tag_samples(t_arr, theta_true, cfg.tilt, rng)
     quat = None
     if cfg.log_quaternion:
-        quat = _tag_quaternions(theta_log, frame_id, axis_W, cfg.tilt, rng)
+        quat = _tag_quaternions(theta_log, frame_id, axis_W, cfg.tilt, rng, cfg.yaw_per_tilt)
     return Trial(
         t=t_arr,
         force=force_meas,
@@ -330,14 +344,22 @@ def _tag_samples(t, theta_true, cfg: TiltNoiseConfig, rng: np.random.Generator):
     return theta_log, visible, np.where(have, idx_c, -1), age
 
 
-def _tag_quaternions(theta_log, frame_id, axis_W, cfg: TiltNoiseConfig, rng):
+def _tag_quaternions(
+    theta_log, frame_id, axis_W, cfg: TiltNoiseConfig, rng, yaw_per_tilt: float = 0.0
+):
     """Object orientation quaternions (w, x, y, z) for the logged tilt: a random rest yaw
-    composed with the tilt about the pivot axis, sign flipped on some frames."""
+    composed with the tilt about the pivot axis (and a yaw about the vertical growing with
+    it), sign flipped on some frames."""
     yaw = rng.uniform(-np.pi, np.pi)
     q_rest = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
     half = theta_log / 2
     q_tilt = np.column_stack([np.cos(half), np.outer(np.sin(half), axis_W)])
     q = _quat_multiply(q_tilt, q_rest)
+    if yaw_per_tilt:
+        turn = yaw_per_tilt * theta_log / 2
+        zeros = np.zeros_like(turn)
+        q_yaw = np.column_stack([np.cos(turn), zeros, zeros, np.sin(turn)])
+        q = _quat_rows_multiply(q_yaw, q)
     n_frames = int(frame_id.max()) + 2
     flips = np.where(rng.random(n_frames) < cfg.flip_prob, -1.0, 1.0)
     return q * flips[frame_id + 1][:, None]
@@ -354,6 +376,11 @@ def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
         ]
     )
+
+
+def _quat_rows_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise Hamilton products of two (N, 4) wxyz arrays."""
+    return np.stack([_quat_multiply(a[i : i + 1], b[i])[0] for i in range(len(a))])
 
 
 def min_lever(obj: SyntheticObject) -> float:

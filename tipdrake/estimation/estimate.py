@@ -24,10 +24,12 @@ from tipdrake.estimation.conditioning import (
 from tipdrake.estimation.fit import Z95, FitData, FitResult, fit_models, linear_estimate
 from tipdrake.estimation.latency import MAX_LATENCY_S, LatencyEstimate, calibrate_latency
 from tipdrake.estimation.lift_off import lift_off_tilt
+from tipdrake.estimation.pivot_check import EstimateWarning, PivotFit, fit_pivot
 from tipdrake.estimation.segmentation import Segmentation, segment, white_noise_sd
 from tipdrake.estimation.tilt import ContactPrior, refine_tilt, tag_frames
 from tipdrake.mechanics import cross, face_tangent, pivot_torque, theta_star
 from tipdrake.trial import Trial
+from tipdrake.vision.quaternion import average
 
 MIN_FIT_SAMPLES = 15
 MIN_TILT = np.deg2rad(0.5)
@@ -81,6 +83,8 @@ class Estimate:
     # rad, the lowest tilt fitted: where lift-off ends, found from the data (lift_off.py),
     # never below EstimatorSettings.min_fit_tilt (or a fifth of the range)
     lift_off_tilt: float = float("nan")
+    pivot_fit: PivotFit | None = None  # is it a rigid body on the declared edge?
+    warnings: list[EstimateWarning] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     # Conditioned series for plots (full length of the trial).
     series: dict = field(default_factory=dict, repr=False)
@@ -159,6 +163,9 @@ class Estimate:
             out["tilt_latency_s"] = float(self.tilt_latency_s)
         if np.isfinite(self.lift_off_tilt):
             out["lift_off_tilt"] = float(self.lift_off_tilt)
+        if self.pivot_fit is not None:
+            out["pivot_fit"] = self.pivot_fit.to_json()
+        out["warnings"] = [w.to_json() for w in self.warnings]
         if self.notes:
             out["notes"] = list(self.notes)
         return out
@@ -282,6 +289,8 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         out.notes.append(tilt.note)
     theta = tilt.theta
     f_t = np.einsum("ij,ij->i", force, face_tangent(geometry, theta))
+    out.pivot_fit = _fit_pivot(trial, frames, t_fr, th_fr, rest, tip_fr, tilt, t, p_O, normal)
+    out.warnings.extend(out.pivot_fit.warnings)
 
     out.f_max = float(mag[seg.push[0]])
     if out.eta is not None:
@@ -307,6 +316,8 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         for s_i, se in zip(_baseline_sensitivity(geometry, p).T, seg.baseline_se, strict=True)
     ]
     systematic += _prior_sources(trial.meta, geometry, force, len(t))
+    if any(w.code == "rotation_centre_moves" for w in out.warnings):
+        systematic += _pivot_sources(geometry, force, abs(out.pivot_fit.centre_shift))
     slope = _model_slope(theta, tau, seg)
     systematic.append(
         (
@@ -551,6 +562,36 @@ def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
+def _fit_pivot(trial, frames, t_fr, th_fr, rest, tip_fr, tilt, t, p_O, normal) -> PivotFit:
+    """The pivot fit (pivot_check.py) on the tipping frames at their capture times."""
+    if tip_fr.sum() == 0 or not np.isfinite(tilt.compliance):
+        return PivotFit()
+    tf = t_fr[tip_fr]
+    x, z, n = (np.interp(tf, t, v) for v in (p_O[:, 0], p_O[:, 2], normal))
+    y = th_fr[tip_fr] - tilt.zero_offset
+    quat = quat_rest = None
+    if trial.quat is not None and rest.any():
+        quat = trial.quat[frames][tip_fr]
+        quat_rest = average(trial.quat[frames][rest])
+    return fit_pivot(
+        y,
+        x,
+        z,
+        n,
+        tilt.compliance,
+        EstimatorSettings().min_fit_tilt,
+        quat,
+        quat_rest,
+        trial.meta.pivot_axis,
+    )
+
+
+def _pivot_sources(geometry, force: np.ndarray, sd: float) -> list:
+    """A pivot uncertain by `sd` along the push (which moves d) and up (FitData.systematic)."""
+    per_pivot = -np.cross(force, geometry.axis)  # d tau / d pivot
+    return [(per_pivot @ geometry.push_direction, sd, 1.0), (per_pivot[:, 2], sd, 0.0)]
+
+
 def _prior_sources(meta, geometry, force: np.ndarray, n: int) -> list:
     """The declared priors' uncertainties as error sources of the fit (FitData.systematic).
 
@@ -561,11 +602,7 @@ def _prior_sources(meta, geometry, force: np.ndarray, n: int) -> list:
     if meta.com_xy_sd:
         out.append((np.zeros(n), float(meta.com_xy_sd), -1.0))
     if meta.pivot_sd:
-        # tau = axis . ((p - pivot) x F): d tau / d pivot = -(F x axis).
-        per_pivot = -np.cross(force, geometry.axis)
-        u = geometry.push_direction
-        out.append((per_pivot @ u, float(meta.pivot_sd), 1.0))
-        out.append((per_pivot[:, 2], float(meta.pivot_sd), 0.0))
+        out += _pivot_sources(geometry, force, float(meta.pivot_sd))
     return out
 
 
