@@ -44,8 +44,13 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     if not Path(args.scenario).is_file():
         raise UsageError(f"--scenario {args.scenario}: file not found")
-    if args.eta is not None and not 0.0 < args.eta < 1.0:
-        raise UsageError(f"--eta {args.eta}: must be between 0 and 1 (exclusive)")
+    if args.eta is not None:
+        from tipdrake.control.safety_envelope import validate_eta
+
+        try:
+            validate_eta(args.eta, "--eta")
+        except ValueError as e:
+            raise UsageError(str(e)) from None
 
     from tipdrake.hardware.run import LoadHardwareScenario, run_hardware
 

@@ -44,6 +44,7 @@ from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 
 from tipdrake.control.push_logic import Phase
+from tipdrake.control.safety_envelope import validate_eta
 from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.errors import UsageError
 from tipdrake.estimation.estimate import Estimate
@@ -162,8 +163,10 @@ def _trial_config(hw: HardwareScenario, scenario: Scenario) -> TrialConfig:
 
 
 def _validate(hw: HardwareScenario) -> None:
-    if not 0.0 < hw.eta < 1.0:
-        raise UsageError(f"eta {hw.eta}: must be between 0 and 1 (exclusive)")
+    try:
+        validate_eta(hw.eta, "eta")
+    except ValueError as e:
+        raise UsageError(str(e)) from None
     if hw.controller not in ("mpc", "constant"):
         raise UsageError(f"controller {hw.controller!r}: use mpc or constant")
     if not 0.0 < hw.time_scale <= 1.0:
