@@ -9,6 +9,7 @@ and a test clock: they are deterministic.
 import re
 import socket
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -94,12 +95,13 @@ def test_motors_off_latches_fault_and_brakes_the_command_to_rest(session):
     assert session.feedback().motor_state == MotorState.OFF
     # the command ramps down to rest where it is (it never falls back to the arm, which
     # lags it): every step and change of step within the limits, the last ones zero
+    # (the change of step per reply is checked in lock step below: here the threads'
+    # timing decides how much robot time each reply covers)
     commands = np.array([q for _, q in emulator.received_commands])
     steps = np.diff(commands, axis=0)
     assert np.abs(steps).max() <= MAX_STEP + TOL
-    assert np.abs(np.diff(steps, axis=0)).max() <= STEP_CHANGE + TOL
     np.testing.assert_array_equal(steps[-10:], 0.0)
-    np.testing.assert_array_equal(emulator.reference(), session.last_command())
+    np.testing.assert_allclose(emulator.reference(), session.last_command(), rtol=0, atol=TOL)
     assert np.abs(session.feedback().q - session.last_command()).max() > MAX_STEP
 
 
@@ -136,7 +138,6 @@ def test_bring_to_rest_brakes_a_moving_command_within_the_limits(session):
     steps = np.diff(commands, axis=0)
     assert np.abs(steps[: stopped - 5]).max() > 10 * STEP_CHANGE  # it was moving fast
     assert np.abs(steps).max() <= MAX_STEP + TOL
-    assert np.abs(np.diff(steps, axis=0)).max() <= STEP_CHANGE + TOL
     rest = np.flatnonzero(np.all(commands == held, axis=1))[0]
     np.testing.assert_array_equal(commands[rest:], np.broadcast_to(held, commands[rest:].shape))
     assert len(commands) - rest > 10  # and it stayed there
@@ -271,13 +272,17 @@ class LockstepRobot:
             CYCLE * self.cycles, motor_state=self.motor_state,
         )  # fmt: skip
 
-    def cycle(self, data: bytes | None = None, silent: bool = False) -> None:
+    def cycle(self, alter: Callable[[bytes], bytes] | None = None, silent: bool = False) -> None:
+        """One cycle; `alter` turns this cycle's message into the datagram sent."""
         self.clock.now += CYCLE
         self.cycles += 1
         if silent:
             self.session.poll(0.0)
         else:
-            self.sock.sendto(self.message() if data is None else data, self.session.local_address)
+            message = self.message()
+            self.sock.sendto(
+                message if alter is None else alter(message), self.session.local_address
+            )
             self.seqno += 1
             if self.session.poll(1.0):
                 self.q_ref = decode_sensor_message(self.sock.recv(65535)).q
@@ -325,7 +330,7 @@ def inject(fault: str, session: EgmSession, robot: LockstepRobot) -> None:
         for _ in range(round(1.2 * COMM_TIMEOUT / CYCLE)):
             robot.cycle(silent=True)
     elif fault == "truncated":
-        robot.cycle(truncated_before_states(robot.message()))
+        robot.cycle(truncated_before_states)
 
 
 FAULTS = {
@@ -387,7 +392,7 @@ def test_garbage_datagram_during_a_ramp_is_counted_and_the_ramp_goes_on(lockstep
     session.set_target(STEP_TARGET)
     while len(robot.replies) < FAULT_REPLY:
         robot.cycle()
-    robot.cycle(b"\x0a\x05\x08")  # does not parse: no reply this cycle
+    robot.cycle(lambda message: message[:3])  # does not parse: no reply this cycle
     while len(robot.replies) < 120:
         robot.cycle()
     assert session.fault == EgmFault.NONE

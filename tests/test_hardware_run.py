@@ -259,9 +259,7 @@ def test_a_fault_mid_run_is_printed_with_its_reason_and_recorded_in_the_trial(tm
     assert sidecar["fault"] == {"code": "egm_comm_timeout", "message": reason}
     assert read_meta(out / "trial.json").extra["fault"] == sidecar["fault"]  # a reader keeps it
     commands = np.array([q for _, q in robot.received_commands])
-    steps = np.diff(commands, axis=0)
-    assert np.abs(steps).max() <= 0.004 + 1e-12  # the session's limits held through it all
-    assert np.abs(np.diff(steps, axis=0)).max() <= 10.0 * 0.004**2 + 1e-12
+    assert np.abs(np.diff(commands, axis=0)).max() <= 0.004 + 1e-12  # the step limit held
 
 
 def _wait(predicate, timeout_s: float) -> bool:

@@ -8,9 +8,9 @@ this end is where safety lives:
   joint target the caller set (so the reply latency does not depend on the caller's loop);
 - it drains the socket and uses only the newest message (stale ones pile up otherwise);
 - every command sent is finite, inside the IRB120 limits, within `max_step_rad` of the
-  previous one and ramped: its step changes by at most `max_accel_rad_s2` (per reply, at
-  the nominal `cycle_s`) from one reply to the next (joint_command.py); a NaN/inf target
-  is refused;
+  previous one and ramped: its velocity changes by at most `max_accel_rad_s2` per robot
+  cycle (`cycle_s`, or longer if the robot's clock says so) (joint_command.py); a NaN/inf
+  target is refused;
 - on a comm timeout, a robot state that is not "EGM active", a message without a state the
   check needs, a robot session restart or a refused target it latches a fault: from then
   on the command brakes from where it was, within the same limits, to rest and stays there
@@ -83,7 +83,7 @@ class EgmSessionConfig:
     # ask for, so the ramp follows them, while the 1 rad/s of the step limit takes 0.1 s to
     # reach and a stop from it 0.05 rad (v^2 / 2a).
     max_accel_rad_s2: float = 10.0
-    cycle_s: float = 0.004  # the robot's EGM cycle (one reply each): rad/s -> rad per reply
+    cycle_s: float = 0.004  # the robot's EGM cycle: the least robot time a reply covers
     velocity_filter_tau_s: float = 0.01  # first-order filter on the differenced feedback
 
     def ramp_limits(self) -> RampLimits:
@@ -92,7 +92,7 @@ class EgmSessionConfig:
         for name in ("max_step_rad", "max_accel_rad_s2", "cycle_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        return RampLimits(self.max_step_rad, self.max_accel_rad_s2, self.cycle_s)
+        return RampLimits(self.max_step_rad, self.max_accel_rad_s2)
 
 
 @dataclass
@@ -140,6 +140,17 @@ def _state_fault(feedback: RobotFeedback) -> tuple[EgmFault, str]:
     return EgmFault.NONE, ""
 
 
+def _robot_interval(previous: RobotFeedback, feedback: RobotFeedback) -> float | None:
+    """Seconds between two robot messages on the robot's clock (feedBack.time, else
+    header.tm); None when it does not run forward by less than a second (a clock jump or a
+    restart), since then it measures nothing."""
+    if feedback.robot_time_s is not None and previous.robot_time_s is not None:
+        dt = feedback.robot_time_s - previous.robot_time_s
+    else:
+        dt = ((feedback.tm_ms - previous.tm_ms) % (1 << 32)) * 1e-3
+    return dt if 0.0 < dt < 1.0 else None
+
+
 class EgmSession:
     """UDP server for one robot. Use `start()` for the background reply thread, or call
     `poll()` yourself (tests, benchmarks); never both.
@@ -176,7 +187,7 @@ class EgmSession:
         self._velocity = np.zeros(6)
         self._target: np.ndarray | None = None
         self._last_sent: np.ndarray | None = None
-        self._last_step = np.zeros(6)  # rad per reply: the command's velocity
+        self._command_velocity = np.zeros(6)  # rad/s over the last reply
         self._reply_seqno = 0
         self._fault = EgmFault.NONE
         self._fault_message = ""
@@ -394,49 +405,68 @@ class EgmSession:
         """Update state from the newest robot message and build the reply."""
         with self._lock:
             self._update_velocity(feedback)
-            previous = self._feedback_rx_time
-            if previous is not None and rx_time - previous > self.config.comm_timeout_s:
-                # The robot reused our last command for the whole gap, so its reference is
-                # at rest there: going on at the old step would restart a motion.
-                self._last_step = np.zeros_like(self._last_step)
+            dt = self._reply_interval(feedback, rx_time)
             self._feedback, self._feedback_rx_time = feedback, rx_time
             self._robot_address = address
             fault, message = _state_fault(feedback)
             if fault != EgmFault.NONE:
                 self._latch(fault, message)
-            q_cmd = self._next_command(feedback)
+            q_cmd = self._next_command(feedback, dt)
             self._reply_seqno += 1
             tm_ms = int((rx_time - self._t0) * 1000.0)
             self._new_feedback.notify_all()
             return encode_sensor_message(self._reply_seqno, tm_ms, q_cmd)
 
-    def _next_command(self, feedback: RobotFeedback) -> np.ndarray:
+    def _reply_interval(self, feedback: RobotFeedback, rx_time: float) -> float:
+        """The robot time (s) the reply to `feedback` covers: one robot cycle, as long as
+        the robot's clock says its cycles take (at least `cycle_s`). Lock held, before
+        `feedback` is stored.
+
+        Per cycle, not per time since the message answered before: the robot applies one
+        reference per cycle and stood on the old one through cycles whose messages were
+        lost, so those add nothing a step may catch up (its step limit is per reply too).
+        A robot that cycles slower, as the loopback rig does, gets the longer time.
+        After a gap longer than the comm timeout (on either clock) the command's velocity
+        is zero: the robot has stood on the last command all along, so going on at the
+        old speed would restart a motion."""
+        previous = self._feedback
+        if previous is None:
+            return self.config.cycle_s
+        robot_dt = _robot_interval(previous, feedback) or self.config.cycle_s
+        timeout = self.config.comm_timeout_s
+        if rx_time - self._feedback_rx_time > timeout or robot_dt > timeout:
+            self._command_velocity = np.zeros_like(self._command_velocity)
+            return self.config.cycle_s
+        cycles = (feedback.seqno - previous.seqno) % (1 << 32)
+        if not 0 < cycles <= round(robot_dt / self.config.cycle_s):
+            cycles = 1  # a restart or a stalled clock: the cycle count says nothing
+        return max(robot_dt / cycles, self.config.cycle_s)
+
+    def _next_command(self, feedback: RobotFeedback, dt: float) -> np.ndarray:
         """Ramp towards the target; brake to rest (and stay) on a fault or without one.
         Lock held. The first command starts from the robot's own position, at rest:
         nothing was sent before, so there is no command to continue from."""
         if self._last_sent is None:
-            self._last_sent, self._last_step = feedback.q, np.zeros(len(feedback.q))
+            self._last_sent = feedback.q
+        v_last = self._command_velocity
         if self._fault != EgmFault.NONE or self._target is None:
-            q_cmd = brake_joint_command(self._last_sent, self._last_step, self._limits)
+            q_cmd = brake_joint_command(self._last_sent, v_last, dt, self._limits)
         else:
-            q_cmd = ramp_joint_command(self._last_sent, self._last_step, self._target, self._limits)
-        self._last_step = q_cmd - self._last_sent
+            q_cmd = ramp_joint_command(self._last_sent, v_last, self._target, dt, self._limits)
+        self._command_velocity = (q_cmd - self._last_sent) / dt
         self._last_sent = q_cmd
         return q_cmd
 
     def _at_rest(self) -> bool:
         """Lock held. Nothing commanded yet, or the last reply did not move the command."""
-        return self._last_sent is None or not np.any(self._last_step)
+        return self._last_sent is None or not np.any(self._command_velocity)
 
     def _update_velocity(self, feedback: RobotFeedback) -> None:
         previous = self._feedback
         if previous is None:
             return
-        if feedback.robot_time_s is not None and previous.robot_time_s is not None:
-            dt = feedback.robot_time_s - previous.robot_time_s
-        else:
-            dt = ((feedback.tm_ms - previous.tm_ms) % (1 << 32)) * 1e-3
-        if not 0.0 < dt < 1.0:
+        dt = _robot_interval(previous, feedback)
+        if dt is None:
             return  # clock jump or restart: keep the old estimate
         raw = (feedback.q - previous.q) / dt
         alpha = dt / (self.config.velocity_filter_tau_s + dt)
