@@ -8,10 +8,10 @@ within the same limits (from any state this module produces). Pure numpy, rad, p
 (each axis has its own servo).
 
 The state of a streamed command is its last value and its velocity over the last reply (its
-step divided by the robot time that reply covered). The step limit binds every reply, however
-late: the robot applies one reference per reply. Speed and acceleration are in robot time,
-so a reply that covers more time (lost or late messages: the robot stood still meanwhile)
-may change the velocity by as much as that time allows, never by more than the step limit.
+step divided by the robot time that reply covers). The step limit binds every reply: the
+robot applies one reference per reply. Speed and acceleration are in robot time, so a reply
+that covers a longer robot cycle may change the velocity by as much as that time allows,
+never by more than the step limit (the caller decides what time a reply covers).
 """
 
 from __future__ import annotations
@@ -95,8 +95,8 @@ def ramp_joint_command(
     reachable from any state: a fault brakes from where the ramp is with the same limits,
     and a target near a joint limit is never overshot into it. When the target jumps back
     inside the braking distance the command brakes as hard as allowed, overshoots and
-    returns. A target moving at v is followed about v^2 / 2a behind (a reply behind while
-    v changes by less than `max_accel dt` per reply).
+    returns. A target moving at v is followed about v^2 / 2a behind, plus the reply it
+    takes.
     """
     q_last = np.asarray(q_last, dtype=float)
     q_target = np.clip(validate_joint_target(q_target, len(q_last)), limits.lower, limits.upper)
