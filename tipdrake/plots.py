@@ -126,3 +126,48 @@ def _fit_label(est: Estimate, name: str, r) -> str:
         m = est.moments(r)
         return f"{name}: m·d={m['m_d']:.4f} kg m, m·z_c={m['m_z_c']:.4f} kg m², {theta}"
     return f"{name}: m={r.mass:.3f} kg, z_c={100 * r.z_c:.2f} cm, {theta}"
+
+
+def plot_probe(est, probe, path: str | os.PathLike, title: str = ""):
+    """A probe set from above: each tipped edge (an arrow for its push), the estimated CoM
+    with its 95 % ellipse, and the truth when known."""
+    fig, ax = plt.subplots(figsize=(6, 5.5))
+    for k, trial in enumerate(probe.trials):
+        g = trial.meta.geometry()
+        p, a, u = g.pivot_point, g.axis, g.push_direction
+        ends = np.array([p - 0.05 * a, p + 0.05 * a])
+        ax.plot(ends[:, 0] * 1e3, ends[:, 1] * 1e3, color="tab:red", lw=2)
+        ax.annotate(
+            "",
+            xy=(p[0] * 1e3, p[1] * 1e3),
+            xytext=((p[0] - 0.04 * u[0]) * 1e3, (p[1] - 0.04 * u[1]) * 1e3),
+            arrowprops={"arrowstyle": "->", "color": "0.4"},
+        )
+        theta = est.trials[k]["theta_star"]
+        label = f"trial {k}" + ("" if theta is None else f": θ* {np.rad2deg(theta):.1f}°")
+        ax.text(p[0] * 1e3, p[1] * 1e3, label, fontsize=8)
+    if est.ok and est.com[0] is not None and est.com[1] is not None:
+        cx, cy = est.com[0], est.com[1]
+        cov = est.cov[1:3, 1:3]
+        vals, vecs = np.linalg.eigh(cov)
+        t = np.linspace(0, 2 * np.pi, 100)
+        # 95 % of a 2-D normal lies inside sqrt(chi2(2, 0.95)) = 2.448 SDs.
+        ring = vecs @ (2.448 * np.sqrt(np.maximum(vals, 0))[:, None] * [np.cos(t), np.sin(t)])
+        ax.plot((cx + ring[0]) * 1e3, (cy + ring[1]) * 1e3, color="black", lw=1)
+        ax.plot(cx * 1e3, cy * 1e3, "k+", ms=10, label="estimated CoM (95 % ellipse)")
+    if probe.truth is not None:
+        tx, ty = probe.truth["com"][:2]
+        ax.plot(tx * 1e3, ty * 1e3, "x", color="tab:green", ms=8, label="truth")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (mm, W)")
+    ax.set_ylabel("y (mm, W)")
+    heading = title or "probe"
+    if est.ok:
+        heading += f": m {est.mass:.3f} kg" + (
+            "" if est.com[2] is None else f", CoM z {1e3 * est.com[2]:.1f} mm"
+        )
+    ax.set_title(heading)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    return save_figure(fig, path)

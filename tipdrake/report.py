@@ -73,6 +73,41 @@ def _moments_table(est: Estimate, lines: list[str]) -> str:
     return "\n".join(lines)
 
 
+def probe_table(est, label: str = "") -> str:
+    """A probe set's joint estimate: m and the CoM with 95 % CI, each edge's theta*, the
+    truth and the errors when known, the consistency warnings."""
+    lines = [label] if label else []
+    for k, t in enumerate(est.trials):
+        theta = (
+            "refused"
+            if t["theta_star"] is None
+            else (
+                f"theta* {np.rad2deg(t['theta_star']):.2f} deg "
+                + _ci(t["theta_star_ci95"], 180 / np.pi, "{:.2f}")
+            )
+        )
+        point = ", ".join(f"{v:.4f}" for v in t["edge"]["point"])
+        lines.append(f"trial {k}: edge through ({point}) m, {theta}")
+    if not est.ok:
+        lines.append(f"status: REFUSED — {est.reason}")
+        lines.extend(f"note: {n}" for n in est.notes)
+        return "\n".join(lines)
+    lines.append(f"mass  {est.mass:.4f} kg {_ci(est.mass_ci95)}")
+    for name, c, ci in zip("xyz", est.com, est.com_ci95, strict=True):
+        value = "not observed" if c is None else f"{1e3 * c:.2f} mm {_ci(ci, 1e3, '{:.2f}')}"
+        lines.append(f"com {name} {value}")
+    errors = est.errors()
+    if errors is not None:
+        com = "  ".join(
+            f"{name} {'-' if e is None else f'{1e3 * e:+.2f} mm'}"
+            for name, e in zip("xyz", errors["com"], strict=True)
+        )
+        lines.append(f"error: mass {100 * errors['mass']:+.2f} %   com {com}")
+    lines.extend(f"warning: {w['message']}" for w in est.warnings)
+    lines.extend(f"note: {n}" for n in est.notes)
+    return "\n".join(lines)
+
+
 def simulate_table(result, config) -> str:
     """`tipdrake simulate`'s summary: online and offline estimates, truth, the cycle."""
     lines = [

@@ -413,3 +413,55 @@ def random_object(rng: np.random.Generator, min_f_max: float = 0.5) -> Synthetic
             continue
         return obj
     raise RuntimeError("no admissible random object found")
+
+
+@dataclass
+class SyntheticBlock:
+    """A block on the table for a probe set: its footprint (size_x, size_y, centred on
+    `centre` in W) and height, its mass and CoM in W (com_xy anywhere inside the footprint),
+    so that every face gives its own tipping edge."""
+
+    mass: float = 0.8
+    com: tuple[float, float, float] = (0.552, 0.006, 0.11)
+    size_x: float = 0.10
+    size_y: float = 0.12
+    height: float = 0.25
+    centre: tuple[float, float] = (0.55, 0.0)
+    mu_finger: float = 0.4
+
+
+def probe_trials(
+    block: SyntheticBlock,
+    faces: tuple[str, ...] = ("-y", "+y", "-x"),
+    cfg: SyntheticConfig | None = None,
+    seed: int = 0,
+) -> list[Trial]:
+    """One trial per face: the finger pushes the face named (its outward normal, "-y" is
+    the face towards -y, pushed along +y) 0.9 of the way up, and the block tips about the
+    opposite bottom edge. The logs carry no com_xy: a probe set finds it."""
+    cfg = cfg or SyntheticConfig()
+    cx, cy = block.centre
+    gx, gy, gz = block.com
+    half_x, half_y = block.size_x / 2, block.size_y / 2
+    # face: (push yaw, pivot point, d, face offset, CoM along the pivot axis)
+    layout = {
+        "-y": (math.pi / 2, (cx, cy + half_y), cy + half_y - gy, block.size_y, -(gx - cx)),
+        "+y": (-math.pi / 2, (cx, cy - half_y), gy - (cy - half_y), block.size_y, gx - cx),
+        "-x": (0.0, (cx + half_x, cy), cx + half_x - gx, block.size_x, gy - cy),
+        "+x": (math.pi, (cx - half_x, cy), gx - (cx - half_x), block.size_x, -(gy - cy)),
+    }
+    trials = []
+    for k, face in enumerate(faces):
+        if face not in layout:
+            raise ValueError(f"face {face!r}: use -x, +x, -y or +y")
+        yaw, (px, py), d, offset, lateral = layout[face]
+        obj = SyntheticObject(
+            block.mass, gz, d, offset, 0.9 * block.height, block.mu_finger, name=face
+        )
+        face_cfg = replace(cfg, push_yaw=yaw, pivot_point=(px, py, 0.0), com_lateral=lateral)
+        trial = make_trial(obj, face_cfg, seed=seed + k)
+        trial.meta.com_xy = None
+        trial.meta.truth = None
+        trial.meta.object = f"block, face {face}"
+        trials.append(trial)
+    return trials
