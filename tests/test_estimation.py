@@ -30,6 +30,7 @@ def random_results():
     return [(obj, estimate(trial)) for obj, trial in _random_trials(40, seed=2026)]
 
 
+@pytest.mark.slow
 def test_accuracy_and_coverage_over_random_objects(random_results):
     refused = [e.reason for _, e in random_results if not e.ok]
     assert not refused, refused

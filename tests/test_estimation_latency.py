@@ -45,6 +45,7 @@ def calibrated():
     return out
 
 
+@pytest.mark.slow
 def test_calibrated_latency_is_within_10_ms_of_the_truth(calibrated):
     errors = [e.tilt_latency_s - truth for truth, e in calibrated if e.ok]
     assert len(errors) == len(calibrated)
@@ -52,6 +53,7 @@ def test_calibrated_latency_is_within_10_ms_of_the_truth(calibrated):
     assert {truth for truth, _ in calibrated} == set(LATENCIES)
 
 
+@pytest.mark.slow
 def test_dated_frames_let_the_kinematic_tilt_be_used(calibrated):
     for _, e in calibrated:
         assert e.series["tilt_source"] == "kinematic", e.notes

@@ -43,6 +43,7 @@ def test_the_json_gives_null_mass_and_z_c_and_the_moments(box):
     assert "rel_error" not in out and "theta_star" not in out["truth"]
 
 
+@pytest.mark.slow
 def test_moment_intervals_cover_the_truth():
     rng = np.random.default_rng(11)
     inside = []

@@ -46,17 +46,20 @@ def declared():
     return _campaign(declare=True)
 
 
+@pytest.mark.slow
 def test_priors_off_by_their_sd_are_covered_when_declared(declared):
     assert all(e.ok for e, _ in declared)
     for name in ("mass", "z_c", "theta_star"):
         assert _coverage(declared, name) >= 0.9, name
 
 
+@pytest.mark.slow
 def test_the_same_priors_undeclared_give_confidently_wrong_intervals():
     undeclared = _campaign(declare=False, n=20)
     assert _coverage(undeclared, "mass") < 0.5 and _coverage(undeclared, "z_c") < 0.5
 
 
+@pytest.mark.slow
 def test_intervals_are_no_wider_than_the_priors_imply(declared):
     """With one push the data fix m d, so the mass's relative SD is at least sd(d) / d: the
     median interval stays within 1.5x of what the declared priors alone imply."""

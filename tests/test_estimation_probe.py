@@ -2,6 +2,7 @@
 with no planar-CoM prior."""
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -29,6 +30,13 @@ def _probe(faces=("-y", "+y", "-x"), widths=MEASURED, seed=0):
     return Probe([f"trial_{k}.csv" for k in range(len(trials))], trials, list(widths), "b", TRUTH)
 
 
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    """One probe set on disk (three synthetic trials are a few seconds to make)."""
+    path = tmp_path_factory.mktemp("probe") / "PROBE.json"
+    return write_probe(probe_trials(BLOCK, seed=5), path, list(MEASURED), "block", TRUTH)
+
+
 def _inside(lo_hi, value) -> bool:
     return lo_hi[0] <= value <= lo_hi[1]
 
@@ -46,6 +54,7 @@ def test_three_faces_give_mass_and_the_full_com(seed):
     assert all(t["theta_star"] > 0 for t in e.trials)
 
 
+@pytest.mark.slow
 def test_real_rig_probe_sets_are_covered():
     """A real rig's tag and lift-off, widths known to 0.3 mm: 95 % intervals cover m and
     every CoM coordinate in at least 90 % of 20 random blocks."""
@@ -104,14 +113,8 @@ def test_a_wrong_width_moves_the_estimate_and_its_sd_widens_it():
     assert width(unsure.mass_ci95) > 3 * width(good.mass_ci95)
 
 
-def test_cli_estimates_a_probe_file(tmp_path):
-    path = write_probe(
-        probe_trials(BLOCK, seed=5),
-        tmp_path / "PROBE.json",
-        [Width(0, 1, 0.12, 0.0003)],
-        "block",
-        TRUTH,
-    )
+def test_cli_estimates_a_probe_file(tmp_path, written):
+    path = written
     assert len(read_probe(path).trials) == 3
     cli = [sys.executable, "-m", "tipdrake.cli", "estimate", str(path)]
     table = subprocess.run(
@@ -133,10 +136,9 @@ def test_cli_estimates_a_probe_file(tmp_path):
         (lambda d: d.update(truth={"mass": 1.0}), "'truth' must have"),
     ],
 )
-def test_bad_probe_files_are_bad_input(tmp_path, edit, message):
-    path = write_probe(
-        probe_trials(BLOCK, seed=0), tmp_path / "PROBE.json", [Width(0, 1, 0.12, 0.0003)]
-    )
+def test_bad_probe_files_are_bad_input(tmp_path, written, edit, message):
+    shutil.copytree(written.parent, tmp_path / "set")
+    path = tmp_path / "set" / "PROBE.json"
     data = json.loads(path.read_text())
     edit(data)
     path.write_text(json.dumps(data))
