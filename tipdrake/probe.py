@@ -20,7 +20,7 @@ import numpy as np
 
 from tipdrake.errors import TrialFormatError
 from tipdrake.files import write_text_atomic
-from tipdrake.trial import Trial, read_trial, write_trial
+from tipdrake.trial import Trial, load_json, read_trial, write_trial
 
 FORMAT = "tipdrake-probe/1"
 
@@ -59,12 +59,7 @@ def read_probe(path: str | os.PathLike) -> Probe:
     """Read and validate a PROBE.json and every trial it lists."""
     path = Path(path)
     where = str(path)
-    if not path.is_file():
-        raise TrialFormatError(f"{where}: file not found")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise TrialFormatError(f"{where}: line {e.lineno}: invalid JSON: {e.msg}") from None
+    data = load_json(path, "file not found")
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         found = data.get("format") if isinstance(data, dict) else None
         hint = " (a trial's sidecar: pass its NAME.csv)" if found == "tipdrake-trial/1" else ""

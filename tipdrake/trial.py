@@ -145,14 +145,21 @@ def _vector(value, n: int, what: str, where: str) -> np.ndarray:
     return arr
 
 
-def read_meta(json_path: Path) -> TrialMeta:
-    where = str(json_path)
-    if not json_path.exists():
-        raise TrialFormatError(f"{where}: sidecar not found (a trial is NAME.csv + NAME.json)")
+def load_json(path: Path, not_found: str) -> object:
+    """A JSON file's content, or TrialFormatError naming the file (and the line of a
+    syntax error); `not_found` is said when it does not exist."""
+    where = str(path)
+    if not path.is_file():
+        raise TrialFormatError(f"{where}: {not_found}")
     try:
-        data = json.loads(json_path.read_text())
+        return json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise TrialFormatError(f"{where}: line {e.lineno}: invalid JSON: {e.msg}") from None
+
+
+def read_meta(json_path: Path) -> TrialMeta:
+    where = str(json_path)
+    data = load_json(json_path, "sidecar not found (a trial is NAME.csv + NAME.json)")
     if not isinstance(data, dict):
         raise TrialFormatError(f"{where}: top level must be an object")
     if data.get("format") != FORMAT:
