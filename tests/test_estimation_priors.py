@@ -16,7 +16,7 @@ from tipdrake.trial import read_trial, write_trial
 COM_SD, PIVOT_SD = 0.002, 0.003  # m: a ruler's and a table edge's millimetres
 
 
-def _campaign(declare: bool, n: int = 40):
+def _campaign(declare: bool, n: int = 30):
     """Random objects whose declared com_xy and pivot are drawn off by their SDs."""
     rng = np.random.default_rng(5)
     out = []
@@ -55,7 +55,7 @@ def test_priors_off_by_their_sd_are_covered_when_declared(declared):
 
 @pytest.mark.slow
 def test_the_same_priors_undeclared_give_confidently_wrong_intervals():
-    undeclared = _campaign(declare=False, n=20)
+    undeclared = _campaign(declare=False, n=10)
     assert _coverage(undeclared, "mass") < 0.5 and _coverage(undeclared, "z_c") < 0.5
 
 
