@@ -289,7 +289,9 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         out.notes.append(tilt.note)
     theta = tilt.theta
     f_t = np.einsum("ij,ij->i", force, face_tangent(geometry, theta))
-    out.pivot_fit = _fit_pivot(trial, frames, t_fr, th_fr, rest, tip_fr, tilt, t, p_O, normal)
+    out.pivot_fit = _fit_pivot(
+        trial, frames, t_fr, th_fr, rest, tip_fr, tilt, t, p_O, normal, settings.min_fit_tilt
+    )
     out.warnings.extend(out.pivot_fit.warnings)
 
     out.f_max = float(mag[seg.push[0]])
@@ -562,7 +564,9 @@ def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-def _fit_pivot(trial, frames, t_fr, th_fr, rest, tip_fr, tilt, t, p_O, normal) -> PivotFit:
+def _fit_pivot(
+    trial, frames, t_fr, th_fr, rest, tip_fr, tilt, t, p_O, normal, cut: float
+) -> PivotFit:
     """The pivot fit (pivot_check.py) on the tipping frames at their capture times."""
     if tip_fr.sum() == 0 or not np.isfinite(tilt.compliance):
         return PivotFit()
@@ -579,7 +583,7 @@ def _fit_pivot(trial, frames, t_fr, th_fr, rest, tip_fr, tilt, t, p_O, normal) -
         z,
         n,
         tilt.compliance,
-        EstimatorSettings().min_fit_tilt,
+        cut,
         quat,
         quat_rest,
         trial.meta.pivot_axis,
