@@ -32,9 +32,16 @@ Q0 = np.array([0.0, 0.1, -0.1, 0.0, 0.5, 0.0])
 TOL = 1e-12  # rad: rounding
 
 
+# The emulator runs as a thread of the test's process, where a loaded machine can stall it
+# for longer than a real arm's comm timeout; tests not about the timeout allow this much.
+SLACK_COMM_TIMEOUT_S = 1.0
+
+
 @pytest.fixture
 def session():
-    s = EgmSession(EgmSessionConfig(port=0, comm_timeout_s=0.25, max_step_rad=MAX_STEP))
+    s = EgmSession(
+        EgmSessionConfig(port=0, comm_timeout_s=SLACK_COMM_TIMEOUT_S, max_step_rad=MAX_STEP)
+    )
     yield s
     s.close()
 
@@ -81,7 +88,7 @@ def test_lossy_delayed_duplicated_reordered_link_keeps_running_within_step_limit
 
 def test_robot_stops_sending_session_reports_comm_timeout_and_holds(session):
     faults = EgmFaultInjection(stop_sending_after_s=0.3)
-    run_pair(session, faults, Q0 + 0.5, seconds=0.8)
+    run_pair(session, faults, Q0 + 0.5, seconds=0.3 + SLACK_COMM_TIMEOUT_S + 0.5)
     status = session.status()
     assert status.fault == EgmFault.COMM_TIMEOUT
     assert "no robot message" in status.fault_message
@@ -138,8 +145,11 @@ def test_bring_to_rest_brakes_a_moving_command_within_the_limits(session):
     steps = np.diff(commands, axis=0)
     assert np.abs(steps[: stopped - 5]).max() > 10 * STEP_CHANGE  # it was moving fast
     assert np.abs(steps).max() <= MAX_STEP + TOL
-    rest = np.flatnonzero(np.all(commands == held, axis=1))[0]
-    np.testing.assert_array_equal(commands[rest:], np.broadcast_to(held, commands[rest:].shape))
+    # (the wire carries degrees: a decoded command can differ from the session's by an ulp)
+    rest = np.flatnonzero(np.all(np.abs(commands - held) <= TOL, axis=1))[0]
+    np.testing.assert_allclose(
+        commands[rest:], np.broadcast_to(held, commands[rest:].shape), atol=TOL, rtol=0
+    )
     assert len(commands) - rest > 10  # and it stayed there
     assert np.all(held < Q0 + 1.0)  # stopped short of the target
 

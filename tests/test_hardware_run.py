@@ -56,10 +56,22 @@ def _free_udp_ports(n: int) -> list[int]:
     return ports
 
 
+# The emulators run as threads of the test's process, so the run's own work (building the
+# diagram, the fits) can stall them for longer than the real arm's 0.1 s comm timeout and
+# turn a test about something else into a timeout; the tests give the link this much slack.
+TEST_COMM_TIMEOUT_S = 1.0
+
+
 def _hardware_yaml(tmp_path: Path, egm: int, netft: int, tilt: int, extra: str = "") -> Path:
-    """models/scenarios/hardware.yaml on free ports (plus overrides appended)."""
+    """models/scenarios/hardware.yaml on free ports, with TEST_COMM_TIMEOUT_S as the EGM
+    comm timeout and the F/T staleness limit (plus overrides appended)."""
     text = HARDWARE_YAML.read_text()
-    for old, new in (("port: 6510 ", f"port: {egm} "), ("port: 49152", f"port: {netft}")):
+    for old, new in (
+        ("port: 6510 ", f"port: {egm} "),
+        ("port: 49152", f"port: {netft}"),
+        ("comm_timeout_s: 0.1", f"comm_timeout_s: {TEST_COMM_TIMEOUT_S}"),
+        ("ft_stale_s: 0.1", f"ft_stale_s: {TEST_COMM_TIMEOUT_S}"),
+    ):
         assert old in text
         text = text.replace(old, new)
     assert "port: 6600" in text
@@ -253,7 +265,7 @@ def test_a_fault_mid_run_is_printed_with_its_reason_and_recorded_in_the_trial(tm
     assert code == 1, printed
     reason = re.search(r"status: REFUSED — (.*)", printed).group(1)
     assert re.fullmatch(
-        r"EGM fault comm_timeout: no robot message for \d+ ms \(limit 100 ms\)", reason
+        r"EGM fault comm_timeout: no robot message for \d+ ms \(limit 1000 ms\)", reason
     )
     sidecar = json.loads((out / "trial.json").read_text())
     assert sidecar["fault"] == {"code": "egm_comm_timeout", "message": reason}
@@ -322,8 +334,6 @@ def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, c
     egm, netft, tilt = _free_udp_ports(3)
     extra = "\ntime_scale: 0.5\n"
     path = _hardware_yaml(tmp_path, egm, netft, tilt, extra)
-    # The rig's stalls on a shared machine outlast the real arm's 0.1 s comm timeout.
-    path.write_text(path.read_text().replace("comm_timeout_s: 0.1", "comm_timeout_s: 0.5"))
     hw = LoadHardwareScenario(str(path))
     box = LoadScenario(str(models_dir() / "scenarios" / "box.yaml"))
     assert (hw.setup.object, hw.setup.object_pose, hw.setup.q0) == (
