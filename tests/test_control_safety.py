@@ -264,6 +264,18 @@ def test_frozen_wrench_is_tolerated_when_retracting_out_of_contact():
     assert _run(seq)[0].fault == FaultCode.WRENCH_STALE
 
 
+def test_lost_joint_feedback_fires_while_pushing_only():
+    seq = _copy(_nominal("box"))
+    k = _in_push(seq, 0.5)
+    seq["p_fingertip"][k:] = seq["p_fingertip"][k]  # the robot link is lost
+    rules, first, outputs = _run(seq)
+    _assert_latched(outputs, first, FaultCode.FEEDBACK_STALE)
+    assert 0.5 < seq["t"][first] - seq["t"][k] <= 0.5 + 0.0021
+    assert rules.reason.startswith("fingertip position unchanged for 0.50")
+    assert rules.reason.endswith("no new joint feedback, the robot link is lost")
+    assert _run(_steady(500, phase=3.0))[1] is None  # a still arm is fine out of the push
+
+
 def test_stale_tilt_fires_while_pushing_only():
     seq = _copy(_nominal("box"))
     k = _in_push(seq, 0.5)

@@ -19,6 +19,7 @@ _COMMAND_MODULES = (
     "simulate",
     "estimate",
     "reproduce",
+    "campaign",
     "run",
     "egm_sim",
     "calibrate_camera",

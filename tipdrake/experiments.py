@@ -43,6 +43,7 @@ from tipdrake.control.safety_envelope import MAX_ETA_FLOOR, EnvelopeConfig, eta_
 from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.estimation.estimate import Estimate, estimate
 from tipdrake.estimation.online import OnlineConfig
+from tipdrake.faults import LINK_FAULTS, TILT_FAULTS, WRENCH_FAULTS, InjectedFault
 from tipdrake.mechanics import STANDARD_GRAVITY, OnsetVerdict, PivotGeometry, onset_verdict
 from tipdrake.noise import TiltNoiseConfig, WrenchNoiseConfig
 from tipdrake.station import (
@@ -55,7 +56,7 @@ from tipdrake.station import (
     ResolveScenario,
     Scenario,
 )
-from tipdrake.systems.faults import FreezeAfter
+from tipdrake.systems.faults import FreezeAfter, LinkFault, TiltFault, WrenchFault
 from tipdrake.systems.kinematics import FingertipKinematics
 from tipdrake.systems.online_estimator import OnlineTipEstimator
 from tipdrake.systems.parallel_camera import CloseProcessCameras
@@ -79,6 +80,7 @@ class TrialConfig:
     online: OnlineConfig | None = None  # eta is taken from `eta`
     max_sim_s: float = 150.0
     freeze_wrench_at: float | None = None  # fault injection: the F/T stream freezes then
+    fault: InjectedFault | None = None  # fault injection timed from the push (wrench, tilt)
     diffik_period_s: float = 0.004
     command_filter_s: float = 0.01
 
@@ -263,7 +265,17 @@ def AddExperimentSystems(
     kin = builder.AddNamedSystem(
         "kinematics", FingertipKinematics(arm, fingertip, arm.GetFrameByName(SENSOR_FRAME))
     )
-    builder.Connect(station.GetOutputPort("irb120.position_measured"), kin.get_input_port())
+    measured = station.GetOutputPort("irb120.position_measured")
+    fault_systems = []
+    link = None
+    if config.fault is not None and config.fault.kind in LINK_FAULTS:
+        link = builder.AddNamedSystem(
+            "fault_link", LinkFault(config.fault, 1.0 / scenario.ft_sensor.rate_hz)
+        )
+        builder.Connect(measured, link.GetInputPort("irb120.position_measured"))
+        measured = link.GetOutputPort("irb120.position_measured")
+        fault_systems.append(link)
+    builder.Connect(measured, kin.get_input_port())
 
     envelope = _envelope(config)
     online = config.online or OnlineConfig()
@@ -292,6 +304,20 @@ def AddExperimentSystems(
         )
         builder.Connect(wrench, freeze.get_input_port())
         wrench = freeze.get_output_port()
+    if config.fault is not None and config.fault.kind in WRENCH_FAULTS:
+        period = 1.0 / scenario.ft_sensor.rate_hz
+        fault = builder.AddNamedSystem("fault_wrench", WrenchFault(config.fault, period))
+        builder.Connect(wrench, fault.GetInputPort("ft_sensor.wrench"))
+        wrench = fault.GetOutputPort("ft_sensor.wrench")
+        fault_systems.append(fault)
+    if config.fault is not None and config.fault.kind in TILT_FAULTS:
+        fault = builder.AddNamedSystem(
+            "fault_tilt", TiltFault(config.fault, 1.0 / scenario.ft_sensor.rate_hz)
+        )
+        for port in ("theta", "tag_visible", "theta_age"):
+            builder.Connect(tilt.GetOutputPort(port), fault.GetInputPort(port))
+        tilt = fault
+        fault_systems.append(fault)
     builder.Connect(wrench, est.GetInputPort("ft_sensor.wrench"))
     builder.Connect(kin.GetOutputPort("fingertip.position"), est.GetInputPort("fingertip.position"))
     builder.Connect(kin.GetOutputPort("sensor.rotation"), est.GetInputPort("sensor.rotation"))
@@ -320,6 +346,8 @@ def AddExperimentSystems(
     builder.Connect(est.GetOutputPort("theta"), ctrl.GetInputPort("theta"))
     builder.Connect(ctrl.GetOutputPort("ft_sensor.tare"), station.GetInputPort("ft_sensor.tare"))
     builder.Connect(ctrl.GetOutputPort("phase"), est.GetInputPort("phase"))
+    for fault in fault_systems:
+        builder.Connect(ctrl.GetOutputPort("phase"), fault.GetInputPort("phase"))
 
     safety = builder.AddNamedSystem(
         "safety",
@@ -352,7 +380,7 @@ def AddExperimentSystems(
     )
     builder.Connect(ctrl.GetOutputPort("X_WE_desired"), diffik.GetInputPort("X_AE_desired"))
     state = builder.AddNamedSystem("irb120_state_mux", Multiplexer([6, 6]))
-    builder.Connect(station.GetOutputPort("irb120.position_measured"), state.get_input_port(0))
+    builder.Connect(measured, state.get_input_port(0))
     builder.Connect(station.GetOutputPort("irb120.velocity_estimated"), state.get_input_port(1))
     builder.Connect(state.get_output_port(), diffik.GetInputPort("robot_state"))
     # Open loop: the integrator tracks its own joint state (no sag-induced drift feedback).
@@ -373,7 +401,11 @@ def AddExperimentSystems(
     ]
     builder.Connect(diffik.GetOutputPort("joint_positions"), smooth[0].get_input_port())
     builder.Connect(smooth[0].get_output_port(), smooth[1].get_input_port())
-    builder.Connect(smooth[1].get_output_port(), station.GetInputPort("irb120.position"))
+    command = smooth[1].get_output_port()
+    if link is not None:
+        builder.Connect(command, link.GetInputPort("irb120.position"))
+        command = link.GetOutputPort("irb120.position")
+    builder.Connect(command, station.GetInputPort("irb120.position"))
     return est, ctrl, safety
 
 

@@ -32,6 +32,11 @@ safe blind: it moves away from the object).
 - WRENCH_STALE: the wrench bit-identical for longer than config.stale_wrench_s while in
   contact or pushing: a real, noisy sensor never repeats itself, a frozen stream does.
 - TILT_STALE: theta_age above config.stale_tilt_s while pushing.
+- FEEDBACK_STALE: the fingertip position (forward kinematics of the measured joints)
+  bit-identical for longer than config.stale_feedback_s while pushing: a pushing arm always
+  moves, so no new joint feedback means the robot link is lost (the robot then holds its
+  last command, so the limit costs no safety; on hardware the EGM session's own timeout,
+  shorter, reports first).
 - BAD_INPUT: a NaN/inf input while armed (theta_star NaN and theta_age +inf are legitimate:
   no prediction yet, no tilt sample yet). A non-finite phase is a fault in any phase: it is
   what decides whether the rules are armed.
@@ -78,6 +83,7 @@ class SafetyConfig:
     slip_filter_s: float = 0.3  # s, time constant of the low-pass on the slip measure
     stale_wrench_s: float = 0.05  # s, bit-identical wrench while in contact or pushing
     stale_tilt_s: float = 0.25  # s, theta_age limit while pushing
+    stale_feedback_s: float = 0.5  # s, bit-identical fingertip position while pushing
 
 
 class FaultCode(enum.IntEnum):
@@ -91,6 +97,7 @@ class FaultCode(enum.IntEnum):
     WRENCH_STALE = 5
     TILT_STALE = 6
     BAD_INPUT = 7
+    FEEDBACK_STALE = 8
 
 
 @dataclass(frozen=True)
@@ -102,6 +109,8 @@ class SafetyState:
     t_fault: float = math.nan
     wrench: tuple = ()  # the last wrench seen, to detect a frozen stream
     t_wrench_changed: float = math.nan
+    p: tuple = ()  # the last fingertip position seen, to detect lost joint feedback
+    t_p_changed: float = math.nan
     theta_age: float = math.inf  # previous theta_age: a drop marks a fresh tilt sample
     t_contact: float = math.nan  # start of the current contact
     theta_rest: float = math.nan  # mean of the fresh tilt samples before the anchor
@@ -125,7 +134,14 @@ class SafetyRules:
     and the pivot geometry, whose frame {O} the slip rule works in."""
 
     def __init__(self, config: SafetyConfig, geometry: PivotGeometry, push_direction):
-        for name in ("force_cap", "theta_limit", "slip_distance", "stale_wrench_s"):
+        positive = (
+            "force_cap",
+            "theta_limit",
+            "slip_distance",
+            "stale_wrench_s",
+            "stale_feedback_s",
+        )
+        for name in positive:
             if not getattr(config, name) > 0:
                 raise ValueError(f"SafetyConfig.{name} must be positive")
         for name in ("slip_filter_s", "stale_tilt_s"):
@@ -223,6 +239,15 @@ class SafetyRules:
                 f"no fresh tilt sample for {theta_age:.3f} s while pushing "
                 f"(limit {cfg.stale_tilt_s:.3f} s): tag lost or camera stalled",
             )
+        still_for = t - state.t_p_changed
+        if pushing and still_for > cfg.stale_feedback_s:
+            return self._latch(
+                state,
+                t,
+                FaultCode.FEEDBACK_STALE,
+                f"fingertip position unchanged for {still_for:.3f} s while pushing (limit "
+                f"{cfg.stale_feedback_s:.3f} s): no new joint feedback, the robot link is lost",
+            )
         force = math.sqrt(wrench[3] ** 2 + wrench[4] ** 2 + wrench[5] ** 2)
         if force > cfg.force_cap:
             return self._latch(
@@ -269,6 +294,9 @@ class SafetyRules:
         changes = {"theta_age": theta_age}
         if wrench != state.wrench:
             changes.update(wrench=wrench, t_wrench_changed=t)
+        position = tuple(p.tolist())
+        if position != state.p:
+            changes.update(p=position, t_p_changed=t)
         if not in_contact:
             changes["t_contact"] = math.nan
         elif not math.isfinite(state.t_contact):

@@ -1,0 +1,201 @@
+"""One campaign trial in Drake: the spec's object written as an SDF, the checks `simulate`
+makes before motion, the closed-loop trial, and one flat results row.
+
+The trial is what `tipdrake simulate` runs, with the truth tilt source and the sensor noise
+model (rendering the tag would cost more than the rest of the trial; the vision path has its
+own tests and benchmarks). A SLIDE fault lowers the plant's table friction only: the check
+before motion sees the friction the operator believes, as on a real table.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from tipdrake.campaign.objects import object_sdf
+from tipdrake.campaign.plan import TrialSpec
+from tipdrake.control.safety_rules import FaultCode
+from tipdrake.faults import FaultKind
+from tipdrake.files import write_text_atomic
+from tipdrake.mechanics import STANDARD_GRAVITY, tip_onset_force
+
+ACCURATE = 0.05  # relative error below which an accepted estimate counts as right
+
+
+def reason_code(stage: str, reason: str, safety_code: str = "") -> str:
+    """A short category of why a trial did not end ok, for tallies."""
+    if not reason:
+        return ""
+    if stage == "error":
+        return "error"
+    if reason == "the object toppled":
+        return "toppled"
+    if stage == "before_motion":
+        if "slide" in reason:
+            return "before motion: would slide"
+        if "reach" in reason or "IK" in reason or "inverse kinematics" in reason:
+            return "before motion: out of reach"
+        return "before motion: " + reason.split(":")[0].split("(")[0].strip()[:40]
+    if safety_code:
+        return f"safety: {safety_code.lower()}"
+    if reason.startswith("the trial did not finish"):
+        return "did not finish"
+    return "estimate: " + reason.split(":")[0].split("(")[0].strip()[:40]
+
+
+def fault_outcome(row: dict) -> str:
+    """How an injected fault ended: stopped (a refusal), harmless (accepted and accurate),
+    undetected (accepted but wrong), toppled, or not reached (refused before motion, or
+    timed after the push had ended)."""
+    if row["fault"] == "none":
+        return ""
+    if row["toppled"]:
+        return "toppled"
+    if row["stage"] in ("before_motion", "error") or not row["fault_reached"]:
+        return "not reached"
+    if row["status"] == "ok":
+        worst = max(abs(row["mass_err"]), abs(row["z_c_err"]))
+        return "harmless" if worst < ACCURATE else "undetected"
+    return "stopped"
+
+
+def _sliding_friction(setup, scenario, fraction: float) -> float:
+    """fraction x the table friction at which sliding starts with tipping (mass-free)."""
+    u = np.asarray(setup.push_direction_W)
+    face_offset = float((np.asarray(setup.pivot_point_W) - np.asarray(setup.p_W_near_face)) @ u)
+    height = float(setup.push_height - setup.pivot_point_W[2])
+    f_tip = tip_onset_force(
+        1.0, setup.d, height, face_offset, scenario.fingertip_friction, STANDARD_GRAVITY
+    )
+    needed = f_tip / (STANDARD_GRAVITY + f_tip * scenario.fingertip_friction)
+    return round(fraction * needed, 4)
+
+
+def _fault_reached(spec: TrialSpec, td, context) -> bool:
+    """Whether the trial met its fault: SLIDE is there from the start; the others only if the
+    push lasted until their onset."""
+    if spec.fault.kind == FaultKind.SLIDE:
+        return True
+    for name in ("fault_wrench", "fault_tilt", "fault_link"):
+        if td.diagram.HasSubsystemNamed(name):
+            system = td.diagram.GetSubsystemByName(name)
+            return bool(system.reached(system.GetMyContextFromRoot(context)))
+    raise RuntimeError(f"the trial diagram has no system for fault {spec.fault.kind.value}")
+
+
+def run_spec(spec: TrialSpec, objects_dir: Path) -> dict:
+    """The results row of one trial (never raises: an exception is a row with stage
+    "error" and its message)."""
+    row = spec.params()
+    row.update(
+        stage="", status="", reason="", reason_code="", toppled=False, eta_applied=math.nan,
+        mass_true=math.nan, z_c_true=math.nan, d_true=math.nan, theta_star_true=math.nan,
+        mass_est=math.nan, z_c_est=math.nan, theta_star_est=math.nan,
+        mass_err=math.nan, z_c_err=math.nan, theta_star_err=math.nan,
+        mass_covered=False, z_c_covered=False,
+        max_theta_deg=math.nan, margin_deg=math.nan, table_friction_true=spec.table_friction,
+        cycle_s=math.nan, sim_s=math.nan, wall_s=math.nan, safety_code="",
+        fault_reached=False,
+    )  # fmt: skip
+    start = time.perf_counter()
+    try:
+        _run(spec, objects_dir, row)
+    except Exception as e:  # noqa: BLE001 - one trial's failure must not end the campaign
+        last = traceback.extract_tb(e.__traceback__)[-1]
+        row.update(
+            stage="error",
+            status="error",
+            reason=f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''} "
+            f"({Path(last.filename).name}:{last.lineno})",
+        )
+    row["wall_s"] = time.perf_counter() - start
+    row["reason_code"] = reason_code(row["stage"], row["reason"], row["safety_code"])
+    row["fault_outcome"] = fault_outcome(row)
+    return row
+
+
+def _run(spec: TrialSpec, objects_dir: Path, row: dict) -> None:
+    # Drake is imported here, in the worker, so the command's input checks stay fast
+    from tipdrake.errors import UsageError
+    from tipdrake.experiments import TrialConfig, check_eta, check_feasibility, run_trial
+    from tipdrake.station import GetTippingSetup, LoadScenario, ResolveScenario
+
+    if spec.object is not None:
+        path = objects_dir / f"{spec.object.name}.sdf"
+        if not path.is_file():  # a Ray worker on another machine: write its own copy
+            write_text_atomic(path, object_sdf(spec.object))
+        scenario = LoadScenario()
+        scenario.object = str(path)
+    else:
+        from tipdrake.objects import models_dir
+
+        scenario = LoadScenario(str(models_dir() / "scenarios" / f"{spec.catalogue}.yaml"))
+    scenario.table_friction = spec.table_friction
+    scenario.fingertip_mesh_resolution = spec.fingertip_mesh_m
+    scenario.fingertip_friction = spec.fingertip_friction
+    config = TrialConfig(
+        scenario=scenario, eta=spec.eta, controller=spec.controller, tilt="truth", seed=spec.seed
+    )
+    row["stage"] = "before_motion"
+    try:
+        setup = GetTippingSetup(ResolveScenario(scenario))
+    except (UsageError, RuntimeError) as e:
+        row.update(status="refused", reason=str(e).splitlines()[0])
+        return
+    row.update(
+        mass_true=setup.mass,
+        z_c_true=setup.z_c,
+        d_true=setup.d,
+        theta_star_true=math.degrees(setup.theta_star),
+    )
+    verdict = check_feasibility(config)
+    if not verdict.feasible:
+        row.update(status="refused", reason=verdict.reason)
+        return
+    eta = check_eta(config)
+    if eta.refused:
+        row.update(status="refused", reason=eta.refused)
+        return
+    config.eta = eta.eta  # raised to the watchdog's guaranteed floor where it was below it
+    if spec.fault is not None and spec.fault.kind == FaultKind.SLIDE:
+        actual = copy.deepcopy(scenario)
+        actual.table_friction = _sliding_friction(setup, scenario, spec.slide_fraction)
+        row["table_friction_true"] = actual.table_friction
+        config.scenario = actual
+    elif spec.fault is not None:
+        config.fault = spec.fault
+    row["stage"] = "run"
+    result, td, simulator = run_trial(config)
+    context = simulator.get_context()
+    est = td.estimator.estimator(td.estimator.GetMyContextFromRoot(context))
+    code = td.safety.GetOutputPort("fault_code").Eval(td.safety.GetMyContextFromRoot(context))
+    safety = FaultCode(int(np.asarray(code).ravel()[0]))
+    if spec.fault is not None:
+        row["fault_reached"] = _fault_reached(spec, td, context)
+    row.update(
+        status=result.status,
+        reason=result.reason,
+        toppled=result.toppled,
+        eta_applied=float(est.eta_applied),
+        max_theta_deg=math.degrees(result.max_theta_true),
+        margin_deg=math.degrees(result.theta_star_true - result.max_theta_true),
+        cycle_s=result.cycle_s,
+        sim_s=result.sim_s,
+        safety_code=safety.name if safety != FaultCode.NONE else "",
+    )
+    if result.offline.ok:
+        c = result.offline.combined
+        row.update(mass_est=c.mass, z_c_est=c.z_c, theta_star_est=math.degrees(c.theta_star))
+        if c.mass is not None and c.z_c is not None:
+            row.update(
+                mass_err=c.mass / setup.mass - 1.0,
+                z_c_err=c.z_c / setup.z_c - 1.0,
+                theta_star_err=c.theta_star / setup.theta_star - 1.0,
+                mass_covered=bool(c.mass_ci95[0] <= setup.mass <= c.mass_ci95[1]),
+                z_c_covered=bool(c.z_c_ci95[0] <= setup.z_c <= c.z_c_ci95[1]),
+            )
