@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import os
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -71,6 +72,9 @@ def run_ray(
     started = not ray.is_initialized()
     if started:
         if address is None:
+            # Ray starts its workers at nice 15 to keep its own daemons responsive; here the
+            # trials are the work, and at nice 15 anything else on the machine starves them.
+            os.environ.setdefault("RAY_worker_niceness", "0")
             ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
         else:
             ray.init(address=address, log_to_driver=False)
