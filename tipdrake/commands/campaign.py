@@ -89,9 +89,10 @@ def run(args: argparse.Namespace) -> int:
     objects = _objects(args.objects)
 
     from tipdrake.campaign import engine, store
+    from tipdrake.ray_tasks import require_ray
 
     if args.engine == "ray":
-        engine.require_ray()  # before anything is written
+        require_ray()  # before anything is written
     from tipdrake.campaign.objects import object_sdf
     from tipdrake.campaign.plan import draw_spec
     from tipdrake.campaign.report import summary, write_report

@@ -40,6 +40,15 @@ def register(subparsers) -> None:
         help="comma-separated subset of box,heart,flashlight,monitor (default: all)",
     )
     p.add_argument("--etas", metavar="LIST", help="comma-separated safety margins (default: paper)")
+    p.add_argument(
+        "--engine",
+        choices=("local", "ray"),
+        default="local",
+        help='a local process pool (default) or Ray (pip install -e ".[ray]")',
+    )
+    p.add_argument(
+        "--address", help="Ray cluster address (auto or HOST:PORT; default: a local instance)"
+    )
     p.set_defaults(handler=run)
 
 
@@ -78,6 +87,12 @@ def run(args: argparse.Namespace) -> int:
     if args.seeds is not None and args.seeds < 1:
         raise UsageError(f"--seeds {args.seeds}: need at least 1")
     objects, etas = _objects(args.objects), _etas(args.etas)
+    if args.address and args.engine != "ray":
+        raise UsageError("--address is for --engine ray")
+    if args.engine == "ray":
+        from tipdrake.ray_tasks import require_ray
+
+        require_ray()  # before the output directory is made
 
     from tipdrake.reproduce.pipeline import reproduce
     from tipdrake.reproduce.report import RESULTS_CSV
@@ -92,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
         objects=objects,
         etas=etas,
         command=command if sys.argv[1:2] == ["reproduce"] else "",
+        engine=args.engine,
+        address=args.address,
     )
     rows = read_results(report.parent / RESULTS_CSV)
     counts: dict[str, int] = {}

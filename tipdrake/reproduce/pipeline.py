@@ -43,6 +43,8 @@ def reproduce(
     etas: Sequence[float] = paper.ETAS,
     command: str = "",
     stream=None,
+    engine: str = "local",
+    address: str | None = None,
 ) -> Path:
     """Run the sweep (see sweep.plan) into out_dir and render its figures and report.
 
@@ -56,7 +58,8 @@ def reproduce(
     start = time.perf_counter()
     stream = stream if stream is not None else sys.stderr
     print(
-        f"tipdrake reproduce: {len(specs)} runs on {jobs} process(es) -> {out_dir}",
+        f"tipdrake reproduce: {len(specs)} runs on {jobs} "
+        f"{'process(es)' if engine == 'local' else 'Ray CPU(s)'} -> {out_dir}",
         file=stream,
         flush=True,
     )
@@ -66,6 +69,8 @@ def reproduce(
         trials_dir=out_dir / TRIALS_DIR,
         on_done=lambda done: write_results(done, results_path),
         stream=stream,
+        engine=engine,
+        address=address,
     )
     write_results(rows, results_path)
     info = {
@@ -73,6 +78,7 @@ def reproduce(
         "quick": quick,
         "runs": len(specs),
         "jobs": jobs,
+        "engine": engine,
         "cpus": os.cpu_count(),
         "elapsed_s": time.perf_counter() - start,
     }

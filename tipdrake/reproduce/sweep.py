@@ -8,7 +8,10 @@ shared across processes, and fork after Drake's threads start is unsafe). A work
 raises does not stop the sweep: its row says status "error" with the exception's message.
 
 Workers report their simulated time and phase through a manager queue, so the progress bar
-on stderr shows what is running, not just how many have finished.
+on stderr shows what is running, not just how many have finished. With engine "ray" the
+runs are Ray tasks (tipdrake.ray_tasks) instead: each writes its trial files to its own
+temporary directory and returns them with its row, so a cluster's nodes need no shared
+disk; the bar then counts finished runs.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import os
 import queue
 import shutil
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -198,14 +202,44 @@ class ProgressBar:
             self.stream.flush()
 
 
+def _ray_run_one(item: tuple[int, RunSpec, bool]) -> tuple[int, Row, dict[str, bytes]]:
+    """run_one on a Ray node: (index, row, the trial's files by name)."""
+    index, spec, keep_trial = item
+    with tempfile.TemporaryDirectory() as tmp:
+        row = run_one(spec, tmp if keep_trial else None)
+        files = {p.name: p.read_bytes() for p in Path(tmp).iterdir()}
+    return index, row, files
+
+
+def _run_sweep_ray(specs, jobs, trials_dir, address, on_row) -> None:
+    from tipdrake.ray_tasks import ray_map
+
+    def received(result: tuple[int, Row, dict[str, bytes]]) -> None:
+        index, row, files = result
+        if files:
+            trials = Path(trials_dir)
+            trials.mkdir(parents=True, exist_ok=True)
+            for name, data in files.items():
+                (trials / name).write_bytes(data)
+            row["trial"] = f"{trials.name}/{specs[index].name}"
+        on_row(index, row)
+
+    items = [(i, s, trials_dir is not None) for i, s in enumerate(specs)]
+    ray_map(_ray_run_one, items, address, jobs, received)
+
+
 def run_sweep(
     specs: Iterable[RunSpec],
     jobs: int | None = None,
     trials_dir: str | os.PathLike | None = None,
     on_done: Callable[[list[Row]], None] | None = None,
     stream=None,
+    engine: str = "local",
+    address: str | None = None,
 ) -> list[Row]:
-    """Run every spec on `jobs` processes (default: all cores); rows in the specs' order.
+    """Run every spec on `jobs` processes (default: all cores), or as Ray tasks with engine
+    "ray" (on the cluster at `address`, or a local instance of `jobs` CPUs); rows in the
+    specs' order.
 
     on_done gets the rows finished so far each time a run finishes (the CLI rewrites
     results.csv with them, so an interrupted sweep keeps what it finished).
@@ -215,6 +249,19 @@ def run_sweep(
     bar = ProgressBar(len(specs), stream=stream)
     trials = str(trials_dir) if trials_dir is not None else None
     rows: dict[int, Row] = {}
+    if engine == "ray":
+
+        def on_row(index: int, row: Row) -> None:
+            rows[index] = row
+            bar.finish_run(row, specs[index].name)
+            if on_done is not None:
+                on_done([rows[i] for i in sorted(rows)])
+
+        try:
+            _run_sweep_ray(specs, jobs, trials, address, on_row)
+        finally:
+            bar.close()
+        return [rows[i] for i in sorted(rows)]
     context = multiprocessing.get_context("spawn")
     with context.Manager() as manager:
         progress = manager.Queue()
