@@ -57,6 +57,7 @@ def summary(rows: list[dict]) -> dict:
 
 def _figures(rows: list[dict], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
+    from matplotlib import ticker
 
     from tipdrake.plots import save_figure
 
@@ -92,6 +93,9 @@ def _figures(rows: list[dict], out: Path) -> list[str]:
             ax.set_xlabel(label)
             if log:
                 ax.set_xscale("log")
+                # plain numbers on the decade ticks, none on the crowded minor ones
+                ax.xaxis.set_major_formatter(ticker.FormatStrFormatter("%g"))
+                ax.xaxis.set_minor_formatter(ticker.NullFormatter())
         axes[0].set_ylabel("max(|m err|, |z_c err|) (%)")
         axes[0].legend(fontsize=8)
         fig.suptitle("Accuracy against mass, d / z_c and eta")
@@ -130,6 +134,14 @@ def write_report(rows: list[dict], out: Path, settings: dict) -> Path:
         f"{settings.get('objects')}, faults {'on' if settings.get('faults') else 'off'}. "
         "Objects: " + ", ".join(f"{k} {v}" for k, v in sorted(by_kind.items())) + ".",
         "",
+        "Rerun with `tipdrake campaign --n {} --seed {} --objects {}{} --out DIR` (the same "
+        "rows; only wall_s differs).".format(
+            s["trials"],
+            settings.get("seed"),
+            settings.get("objects"),
+            " --faults" if settings.get("faults") else "",
+        ),
+        "",
         "## Safety",
         "",
         f"- **Toppled: {s['toppled']}** of {s['trials']}.",
@@ -138,6 +150,23 @@ def write_report(rows: list[dict], out: Path, settings: dict) -> Path:
     ]
     toppled = [r for r in rows if r["toppled"]]
     lines += [f"  - toppled: trial {r['index']} ({r['object']}, {r['reason']})" for r in toppled]
+    ran = [r for r in rows if r["stage"] == "run"]
+    raised = [r for r in ran if r["eta_applied"] > r["eta_requested"] + 1e-9]
+    if ran:
+        lines.append(
+            f"- eta: requested {min(r['eta_requested'] for r in rows):.3f}–"
+            f"{max(r['eta_requested'] for r in rows):.3f}; raised to the theta* watchdog's "
+            f"floor (before motion or during the push) in {len(raised)} of the {len(ran)} "
+            "trials that ran."
+        )
+    reached = [r for r in rows if r["fault"] != "none" and r["fault_outcome"] != "not reached"]
+    if reached:
+        ended = collections.Counter(r["fault_outcome"] for r in reached)
+        lines.append(
+            f"- Injected faults that were reached: {len(reached)}; "
+            + ", ".join(f"{k} {v}" for k, v in sorted(ended.items()))
+            + "."
+        )
     lines += ["", "## Outcomes", ""]
     lines += _table(
         ["outcome", "trials"],
@@ -178,7 +207,7 @@ def write_report(rows: list[dict], out: Path, settings: dict) -> Path:
         lines += [
             "stopped: refused with its reason; harmless: accepted within "
             f"{100 * ACCURATE:.0f} %; undetected: accepted but off by more; not reached: "
-            "refused before motion.",
+            "refused before motion, or the push had ended before the fault's onset.",
             "",
         ]
     errors = [r for r in rows if r["stage"] == "error"]
