@@ -1,7 +1,7 @@
 """Trials per core-hour of a fixed campaign, with the campaign's contact settings against
 the station's own, side by side in one run.
 
-    python benchmarks/bench_campaign.py [--n 20] [--seed 0] [--jobs 2]
+    python benchmarks/bench_campaign.py [--n 20] [--seed 0] [--jobs 2] [--scaling N]
 
 The same N trials (tipdrake.campaign.plan.draw_spec, generated objects, no faults) run
 twice: with the station's settings (the fingertip ball meshed at the tool model's 4 mm, as
@@ -9,7 +9,9 @@ twice: with the station's settings (the fingertip ball meshed at the tool model'
 The two runs of a trial are submitted next to each other, so both see the same load. A
 trial's wall time on its worker is one core's time; trials per core-hour is
 3600 N / (sum of wall times). Prints each trial's pair, then both throughputs and their
-ratio, and the accuracy of each setting's accepted estimates.
+ratio, and the accuracy of each setting's accepted estimates. --scaling N then runs the
+first N trials (campaign settings) on 1 and on 2 workers through the campaign's own
+engine and prints each one's trials per wall-clock hour and the speed-up.
 """
 
 from __future__ import annotations
@@ -19,11 +21,13 @@ import dataclasses
 import math
 import multiprocessing
 import tempfile
+import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from tipdrake.campaign.engine import run_local
 from tipdrake.campaign.plan import draw_spec
 from tipdrake.campaign.run_spec import run_spec
 
@@ -44,6 +48,7 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--scaling", type=int, default=0, metavar="N")
     args = parser.parse_args()
     objects = tempfile.mkdtemp(prefix="bench_campaign_")
     specs = [draw_spec(args.seed, i) for i in range(args.n)]
@@ -85,6 +90,18 @@ def main() -> None:
             f"{len(ok)}/{len(r)} accepted, {sum(x['toppled'] for x in r)} toppled; {stats}"
         )
     print(f"throughput ratio campaign / station: {rate['campaign'] / rate['station']:.2f}")
+    if args.scaling:
+        _scaling(specs[: args.scaling], Path(objects))
+
+
+def _scaling(specs, objects: Path) -> None:
+    per_hour = {}
+    for jobs in (1, 2):
+        start = time.perf_counter()
+        run_local(specs, objects, jobs, lambda row: None)
+        per_hour[jobs] = 3600.0 * len(specs) / (time.perf_counter() - start)
+        print(f"{len(specs)} trials on {jobs} worker(s): {per_hour[jobs]:.1f} trials per hour")
+    print(f"speed-up from 1 to 2 workers: {per_hour[2] / per_hour[1]:.2f}")
 
 
 if __name__ == "__main__":
