@@ -3,6 +3,8 @@ the station's own, side by side in one run.
 
     python benchmarks/bench_campaign.py [--n 20] [--seed 0] [--jobs 2] [--scaling N]
 
+(--n 0 with --scaling N measures the scaling alone.)
+
 The same N trials (tipdrake.campaign.plan.draw_spec, generated objects, no faults) run
 twice: with the station's settings (the fingertip ball meshed at the tool model's 4 mm, as
 `tipdrake simulate` runs) and with the campaign's (tipdrake.campaign.plan.FINGERTIP_MESH_M).
@@ -51,14 +53,21 @@ def main() -> None:
     parser.add_argument("--scaling", type=int, default=0, metavar="N")
     args = parser.parse_args()
     objects = tempfile.mkdtemp(prefix="bench_campaign_")
-    specs = [draw_spec(args.seed, i) for i in range(args.n)]
+    specs = [draw_spec(args.seed, i) for i in range(max(args.n, args.scaling))]
+    if args.n:
+        _side_by_side(specs[: args.n], objects, args.jobs)
+    if args.scaling:
+        _scaling(specs[: args.scaling], Path(objects))
+
+
+def _side_by_side(specs, objects: str, jobs: int) -> None:
     work = []
     for spec in specs:
         work.append(("station", dataclasses.replace(spec, fingertip_mesh_m=None), objects))
         work.append(("campaign", spec, objects))
     rows: dict[str, dict[int, dict]] = {s: {} for s in SETTINGS}
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
         for setting, row in pool.map(_run, work):
             rows[setting][row["index"]] = row
             if setting == "campaign":
@@ -90,8 +99,6 @@ def main() -> None:
             f"{len(ok)}/{len(r)} accepted, {sum(x['toppled'] for x in r)} toppled; {stats}"
         )
     print(f"throughput ratio campaign / station: {rate['campaign'] / rate['station']:.2f}")
-    if args.scaling:
-        _scaling(specs[: args.scaling], Path(objects))
 
 
 def _scaling(specs, objects: Path) -> None:
