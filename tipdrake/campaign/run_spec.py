@@ -22,7 +22,7 @@ from tipdrake.campaign.plan import TrialSpec
 from tipdrake.control.safety_rules import FaultCode
 from tipdrake.faults import FaultKind
 from tipdrake.files import write_text_atomic
-from tipdrake.mechanics import STANDARD_GRAVITY, tip_onset_force
+from tipdrake.mechanics import STANDARD_GRAVITY
 
 ACCURATE = 0.05  # relative error below which an accepted estimate counts as right
 
@@ -64,15 +64,10 @@ def fault_outcome(row: dict) -> str:
     return "stopped"
 
 
-def _sliding_friction(setup, scenario, fraction: float) -> float:
-    """fraction x the table friction at which sliding starts with tipping (mass-free)."""
-    u = np.asarray(setup.push_direction_W)
-    face_offset = float((np.asarray(setup.pivot_point_W) - np.asarray(setup.p_W_near_face)) @ u)
-    height = float(setup.push_height - setup.pivot_point_W[2])
-    f_tip = tip_onset_force(
-        1.0, setup.d, height, face_offset, scenario.fingertip_friction, STANDARD_GRAVITY
-    )
-    needed = f_tip / (STANDARD_GRAVITY + f_tip * scenario.fingertip_friction)
+def _sliding_friction(verdict, mu_finger: float, fraction: float) -> float:
+    """fraction x the table friction at which sliding starts with tipping, from the check
+    before motion (check_feasibility's verdict is for a unit mass)."""
+    needed = verdict.f_tip / (STANDARD_GRAVITY + verdict.f_tip * mu_finger)
     return round(fraction * needed, 4)
 
 
@@ -164,7 +159,9 @@ def _run(spec: TrialSpec, objects_dir: Path, row: dict) -> None:
     config.eta = eta.eta  # raised to the watchdog's guaranteed floor where it was below it
     if spec.fault is not None and spec.fault.kind == FaultKind.SLIDE:
         actual = copy.deepcopy(scenario)
-        actual.table_friction = _sliding_friction(setup, scenario, spec.slide_fraction)
+        actual.table_friction = _sliding_friction(
+            verdict, scenario.fingertip_friction, spec.slide_fraction
+        )
         row["table_friction_true"] = actual.table_friction
         config.scenario = actual
     elif spec.fault is not None:
