@@ -1,27 +1,34 @@
-"""Trials per core-hour of a fixed campaign, with the campaign's contact settings against
-the station's own, side by side in one run.
+"""Trials per core-hour of a fixed campaign, against the code the campaigns issue started
+from, side by side in one run.
 
-    python benchmarks/bench_campaign.py [--n 20] [--seed 0] [--jobs 2] [--scaling N]
+    python benchmarks/bench_campaign.py [--n 20] [--seed 0] [--baseline REV] [--scaling N]
 
 (--n 0 with --scaling N measures the scaling alone.)
 
-The same N trials (tipdrake.campaign.plan.draw_spec, generated objects, no faults) run
-twice: with the station's settings (the fingertip ball meshed at the tool model's 4 mm, as
-`tipdrake simulate` runs) and with the campaign's (tipdrake.campaign.plan.FINGERTIP_MESH_M).
-The two runs of a trial are submitted next to each other, so both see the same load. A
+The fixed campaign is the first N trials of seed S (generated objects, no faults) that pass
+the current checks before motion. The baseline is the package at --baseline, taken from this
+repository's history with `git archive`; each of its trials runs in a fresh interpreter with
+that tree first on the path. The current code runs the same trial through
+tipdrake.campaign.run_spec, its checks before motion included. Both get the same object,
+frictions, controller, seed and the eta the current checks apply (the baseline had no eta
+floor, and a topple is not what is timed here). Each clock starts after its imports.
+
+Both runs of a trial go to two workers at the same time, so they see the same load. A
 trial's wall time on its worker is one core's time; trials per core-hour is
-3600 N / (sum of wall times). Prints each trial's pair, then both throughputs and their
-ratio, and the accuracy of each setting's accepted estimates. --scaling N then runs the
-first N trials (campaign settings) on 1 and on 2 workers through the campaign's own
-engine and prints each one's trials per wall-clock hour and the speed-up.
+3600 N / (sum of wall times). Prints each trial's pair, both throughputs, their ratio and
+each side's accuracy. --scaling N then runs N trials on 1 and on 2 workers through the
+campaign's own engine and prints each one's trials per wall-clock hour and the speed-up.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import json
 import math
 import multiprocessing
+import os
+import subprocess
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -31,14 +38,86 @@ import numpy as np
 
 from tipdrake.campaign.engine import run_local
 from tipdrake.campaign.plan import draw_spec
-from tipdrake.campaign.run_spec import run_spec
+from tipdrake.campaign.run_spec import prepare_trial, run_spec
 
-SETTINGS = ("station", "campaign")
+# main when the campaigns issue was filed
+BASELINE_REV = "42ce9af"
+REPO = Path(__file__).resolve().parents[1]
+
+# Runs in the baseline's interpreter: its own API (TrialConfig, run_trial) on the trial.
+BASELINE_TRIAL = """
+import json, sys, time
+from tipdrake.experiments import TrialConfig, check_feasibility, run_trial
+from tipdrake.station import GetTippingSetup, LoadScenario, ResolveScenario
+job = json.loads(sys.argv[1])
+start = time.perf_counter()
+scenario = LoadScenario()
+scenario.object = job["object"]
+scenario.table_friction = job["table_friction"]
+scenario.fingertip_friction = job["fingertip_friction"]
+setup = GetTippingSetup(ResolveScenario(scenario))
+config = TrialConfig(
+    scenario=scenario, eta=job["eta"], controller=job["controller"], tilt="truth",
+    seed=job["seed"],
+)
+assert check_feasibility(config).feasible
+result, _, _ = run_trial(config)
+row = {"status": result.status, "toppled": result.toppled, "sim_s": result.sim_s,
+       "mass_err": float("nan"), "z_c_err": float("nan")}
+if result.offline.ok:
+    c = result.offline.combined
+    row.update(mass_err=c.mass / setup.mass - 1.0, z_c_err=c.z_c / setup.z_c - 1.0)
+row["wall_s"] = time.perf_counter() - start
+print(json.dumps(row))
+"""
 
 
-def _run(args: tuple[str, object, str]) -> tuple[str, dict]:
-    setting, spec, objects = args
-    return setting, run_spec(spec, Path(objects))
+def _warm_up() -> None:
+    import tipdrake.experiments  # noqa: F401 - imported before any clock starts
+
+
+def _run(job: tuple) -> tuple[str, int, dict]:
+    side, spec, arg = job
+    if side == "current":
+        return side, spec.index, run_spec(spec, Path(arg))
+    env = dict(os.environ, PYTHONPATH=arg)
+    out = subprocess.run(
+        [sys.executable, "-c", BASELINE_TRIAL, json.dumps(spec)],
+        env=env, capture_output=True, text=True, check=True, cwd=arg,
+    )  # fmt: skip
+    return side, spec["index"], json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _baseline_tree(rev: str) -> str:
+    tree = tempfile.mkdtemp(prefix="bench_campaign_baseline_")
+    archive = subprocess.run(
+        ["git", "-C", str(REPO), "archive", rev, "tipdrake", "models"],
+        capture_output=True, check=True,
+    )  # fmt: skip
+    subprocess.run(["tar", "-x", "-C", tree], input=archive.stdout, check=True)
+    return tree
+
+
+def _fixed_campaign(seed: int, n: int, objects: Path) -> list[tuple]:
+    """(spec, the baseline's job) for the first n trials of `seed` that pass the checks."""
+    trials, index = [], 0
+    while len(trials) < n:
+        spec = draw_spec(seed, index)
+        index += 1
+        config = prepare_trial(spec, objects, {})
+        if config is None:
+            continue
+        job = {
+            "index": spec.index,
+            "object": config.scenario.object,
+            "table_friction": spec.table_friction,
+            "fingertip_friction": spec.fingertip_friction,
+            "eta": config.eta,
+            "controller": spec.controller,
+            "seed": spec.seed,
+        }
+        trials.append((spec, job))
+    return trials
 
 
 def _worst(row: dict) -> float:
@@ -49,42 +128,43 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--baseline", default=BASELINE_REV, metavar="REV")
     parser.add_argument("--scaling", type=int, default=0, metavar="N")
     args = parser.parse_args()
-    objects = tempfile.mkdtemp(prefix="bench_campaign_")
-    specs = [draw_spec(args.seed, i) for i in range(max(args.n, args.scaling))]
+    objects = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
     if args.n:
-        _side_by_side(specs[: args.n], objects, args.jobs)
+        _side_by_side(_fixed_campaign(args.seed, args.n, objects), objects, args.baseline)
     if args.scaling:
-        _scaling(specs[: args.scaling], Path(objects))
+        specs = [spec for spec, _ in _fixed_campaign(args.seed, args.scaling, objects)]
+        _scaling(specs, objects)
 
 
-def _side_by_side(specs, objects: str, jobs: int) -> None:
+def _side_by_side(trials: list[tuple], objects: Path, rev: str) -> None:
+    tree = _baseline_tree(rev)
+    print(f"{len(trials)} trials, current code against {rev}, two at a time", flush=True)
     work = []
-    for spec in specs:
-        work.append(("station", dataclasses.replace(spec, fingertip_mesh_m=None), objects))
-        work.append(("campaign", spec, objects))
-    rows: dict[str, dict[int, dict]] = {s: {} for s in SETTINGS}
+    for spec, job in trials:
+        work += [("current", spec, str(objects)), ("baseline", job, tree)]
+    rows: dict[str, dict[int, dict]] = {"baseline": {}, "current": {}}
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-        for setting, row in pool.map(_run, work):
-            rows[setting][row["index"]] = row
-            if setting == "campaign":
-                a, b = rows["station"][row["index"]], row
+    with ProcessPoolExecutor(2, mp_context=context, initializer=_warm_up) as pool:
+        for side, index, row in pool.map(_run, work):
+            rows[side][index] = row
+            if index in rows["baseline"] and index in rows["current"]:
+                a, b = rows["baseline"][index], rows["current"][index]
                 print(
-                    f"trial {b['index']:3d} {b['kind']:<8} m {b['mass']:5.2f} kg "
-                    f"{b['status']:<7} wall {a['wall_s']:6.1f} s -> {b['wall_s']:6.1f} s  "
-                    f"worst error {100 * _worst(a):5.2f} % -> {100 * _worst(b):5.2f} %  "
-                    f"{b['reason'][:60]}",
+                    f"trial {index:3d} {b['kind']:<8} m {b['mass']:5.2f} kg {b['controller']:<8} "
+                    f"{b['status']:<7} wall {a['wall_s']:6.1f} s -> {b['wall_s']:6.1f} s, "
+                    f"sim {a['sim_s']:5.1f} s -> {b['sim_s']:5.1f} s, worst error "
+                    f"{100 * _worst(a):5.2f} % -> {100 * _worst(b):5.2f} %",
                     flush=True,
                 )
     print()
     rate = {}
-    for setting in SETTINGS:
-        r = list(rows[setting].values())
+    for side, label in (("baseline", rev), ("current", "current")):
+        r = list(rows[side].values())
         core_s = sum(x["wall_s"] for x in r)
-        rate[setting] = 3600.0 * len(r) / core_s
+        rate[side] = 3600.0 * len(r) / core_s
         ok = [x for x in r if x["status"] == "ok" and math.isfinite(x["mass_err"])]
         err = np.array([[abs(x["mass_err"]), abs(x["z_c_err"])] for x in ok]).reshape(-1, 2)
         stats = (
@@ -95,10 +175,10 @@ def _side_by_side(specs, objects: str, jobs: int) -> None:
             else "no accepted trial"
         )
         print(
-            f"{setting:<9} {rate[setting]:6.1f} trials per core-hour ({core_s:.0f} core-s); "
-            f"{len(ok)}/{len(r)} accepted, {sum(x['toppled'] for x in r)} toppled; {stats}"
+            f"{label:<8} {rate[side]:6.1f} trials per core-hour ({core_s:.0f} core-s); "
+            f"{len(ok)}/{len(r)} accepted, {sum(bool(x['toppled']) for x in r)} toppled; {stats}"
         )
-    print(f"throughput ratio campaign / station: {rate['campaign'] / rate['station']:.2f}")
+    print(f"throughput ratio current / {rev}: {rate['current'] / rate['baseline']:.2f}")
 
 
 def _scaling(specs, objects: Path) -> None:

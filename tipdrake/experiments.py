@@ -65,6 +65,8 @@ from tipdrake.systems.safety import SafetyMonitor
 from tipdrake.systems.truth_tilt import TruthTilt
 from tipdrake.trial import Trial, TrialMeta
 
+DONE_CHECK_S = 0.1  # s of simulation between checks whether the controller is done
+
 
 @dataclass
 class TrialConfig:
@@ -83,6 +85,7 @@ class TrialConfig:
     fault: InjectedFault | None = None  # fault injection timed from the push (wrench, tilt)
     diffik_period_s: float = 0.004
     command_filter_s: float = 0.01
+    hold_s: float = 1.0  # still after the finger is home, before the trial ends
 
 
 def ideal_sensors(config: TrialConfig) -> TrialConfig:
@@ -330,7 +333,7 @@ def AddExperimentSystems(
     arm.SetPositions(plant_context, np.asarray(scenario.q0))
     X_WF0 = fingertip.CalcPoseInWorld(plant_context)
     lever = float(X_WF0.translation()[2] - setup.pivot_point_W[2])
-    push = PushConfig(controller=config.controller, limits=config.limits)
+    push = PushConfig(controller=config.controller, limits=config.limits, hold_s=config.hold_s)
     ctrl = builder.AddNamedSystem(
         "controller",
         PushRetractController(
@@ -515,7 +518,8 @@ def run_trial(
     start = time.perf_counter()
     t = 0.0
     while t < config.max_sim_s:
-        t = min(t + 0.5, config.max_sim_s)
+        # Short advances, so a finished trial stops within DONE_CHECK_S of its end.
+        t = min(t + DONE_CHECK_S, config.max_sim_s)
         simulator.AdvanceTo(t)
         st = td.controller.state(ctrl_context)
         if progress is not None:

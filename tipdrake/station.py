@@ -197,7 +197,9 @@ class Scenario:
     yawed with the push, its pivot `pivot_distance` in front of the robot base along the
     push (irb120.md: 0.66 m). push_yaw: direction of the push in W (rad about z; 0 = +x).
     push_height: above the table top (None: the object's recommended one). q0: initial arm
-    configuration (rad); None: PushStartConfiguration. Friction values are the effective
+    configuration (rad); None: PushStartConfiguration with the ball `start_gap` m behind the
+    near face (a real rig wants room for a misplaced object; a simulation, where the face is
+    where the model says, can start closer and skip idle seconds). Friction values are the effective
     pair coefficients (object-table, finger-object). fingertip_mesh_resolution: the
     fingertip's hydroelastic mesh resolution hint (m); None: the tool model's (4 mm,
     converged). Coarser is faster and less faithful (models/irb120/tool.sdf).
@@ -212,6 +214,7 @@ class Scenario:
     table_top_z: float = 0.0
     table_center: PlanarPose = field(default_factory=lambda: PlanarPose(x=0.4))
     q0: list[float] | None = None
+    start_gap: float = 0.01
     table_friction: float = 0.6
     fingertip_friction: float = 0.4
     fingertip_mesh_resolution: float | None = None
@@ -319,7 +322,9 @@ def ResolveScenario(scenario: Scenario) -> Scenario:
     """A copy with the automatic fields filled: object_pose and q0 (the push-start pose)."""
     resolved = _with_object_pose(scenario)
     if resolved.q0 is None:
-        resolved.q0 = PushStartConfiguration(resolved).tolist()
+        if not resolved.start_gap > 0.0:
+            raise UsageError(f"start_gap must be a positive length, got {resolved.start_gap}")
+        resolved.q0 = PushStartConfiguration(resolved, standoff=resolved.start_gap).tolist()
     return resolved
 
 

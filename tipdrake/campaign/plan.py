@@ -28,12 +28,15 @@ FINGER_FRICTION_RANGE = (0.2, 0.6)
 FAULT_PROBABILITY = 0.5
 FAULT_DELAY_RANGE = (0.5, 6.0)  # s into the push
 CONTROLLERS = ("mpc", "constant")
-# m, the fingertip ball's hydroelastic resolution hint (its model's is 4 mm). The contact
-# solve is most of a trial's cost; benchmarks/bench_campaign.py measures both on one set of
-# trials, trials per core-hour and accuracy side by side. The plant keeps the station's
-# 1 ms step: at 2 ms a 0.15 kg box came to rest 1.6 deg tilted on the table, and a 0.1 kg
-# one's simulation diverged.
+# A campaign trial is `simulate`'s, with settings that save time where it buys nothing
+# (benchmarks/bench_campaign.py measures them against the station's own, accuracy beside
+# throughput; docs/performance.md). The plant keeps the station's 1 ms step: light objects
+# are not simulated faithfully at 2 ms.
+# m, the fingertip ball's hydroelastic resolution hint (its model's is 4 mm)
 FINGERTIP_MESH_M = 0.006
+# m between the ball and the face at the start: a simulated face is where its model says
+START_GAP_M = 0.003
+HOLD_S = 0.5  # s still after the finger is home (the station's trial holds 1 s)
 
 
 @dataclass(frozen=True)

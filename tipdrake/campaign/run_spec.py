@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from tipdrake.campaign.objects import object_sdf
-from tipdrake.campaign.plan import TrialSpec
+from tipdrake.campaign.plan import HOLD_S, START_GAP_M, TrialSpec
 from tipdrake.control.safety_rules import FaultCode
 from tipdrake.faults import FaultKind
 from tipdrake.files import write_text_atomic
@@ -114,10 +114,12 @@ def run_spec(spec: TrialSpec, objects_dir: Path) -> dict:
     return row
 
 
-def _run(spec: TrialSpec, objects_dir: Path, row: dict) -> None:
+def prepare_trial(spec: TrialSpec, objects_dir: Path, row: dict):
+    """The spec's TrialConfig with everything decided before motion (the push-start pose,
+    the checks, eta as applied, the fault), or None with the refusal written into `row`."""
     # Drake is imported here, in the worker, so the command's input checks stay fast
     from tipdrake.errors import UsageError
-    from tipdrake.experiments import TrialConfig, check_eta, check_feasibility, run_trial
+    from tipdrake.experiments import TrialConfig, check_eta, check_feasibility
     from tipdrake.station import GetTippingSetup, LoadScenario, ResolveScenario
 
     if spec.object is not None:
@@ -133,15 +135,23 @@ def _run(spec: TrialSpec, objects_dir: Path, row: dict) -> None:
     scenario.table_friction = spec.table_friction
     scenario.fingertip_mesh_resolution = spec.fingertip_mesh_m
     scenario.fingertip_friction = spec.fingertip_friction
-    config = TrialConfig(
-        scenario=scenario, eta=spec.eta, controller=spec.controller, tilt="truth", seed=spec.seed
-    )
+    scenario.start_gap = START_GAP_M
     row["stage"] = "before_motion"
     try:
-        setup = GetTippingSetup(ResolveScenario(scenario))
+        # Resolved once (the push-start IK), so the checks and the trial do not redo it
+        scenario = ResolveScenario(scenario)
+        setup = GetTippingSetup(scenario)
     except (UsageError, RuntimeError) as e:
         row.update(status="refused", reason=str(e).splitlines()[0])
-        return
+        return None
+    config = TrialConfig(
+        scenario=scenario,
+        eta=spec.eta,
+        controller=spec.controller,
+        tilt="truth",
+        seed=spec.seed,
+        hold_s=HOLD_S,
+    )
     row.update(
         mass_true=setup.mass,
         z_c_true=setup.z_c,
@@ -151,11 +161,11 @@ def _run(spec: TrialSpec, objects_dir: Path, row: dict) -> None:
     verdict = check_feasibility(config)
     if not verdict.feasible:
         row.update(status="refused", reason=verdict.reason)
-        return
+        return None
     eta = check_eta(config)
     if eta.refused:
         row.update(status="refused", reason=eta.refused)
-        return
+        return None
     config.eta = eta.eta  # raised to the watchdog's guaranteed floor where it was below it
     if spec.fault is not None and spec.fault.kind == FaultKind.SLIDE:
         actual = copy.deepcopy(scenario)
@@ -166,6 +176,15 @@ def _run(spec: TrialSpec, objects_dir: Path, row: dict) -> None:
         config.scenario = actual
     elif spec.fault is not None:
         config.fault = spec.fault
+    return config
+
+
+def _run(spec: TrialSpec, objects_dir: Path, row: dict) -> None:
+    from tipdrake.experiments import run_trial
+
+    config = prepare_trial(spec, objects_dir, row)
+    if config is None:
+        return
     row["stage"] = "run"
     result, td, simulator = run_trial(config)
     context = simulator.get_context()
@@ -190,9 +209,9 @@ def _run(spec: TrialSpec, objects_dir: Path, row: dict) -> None:
         row.update(mass_est=c.mass, z_c_est=c.z_c, theta_star_est=math.degrees(c.theta_star))
         if c.mass is not None and c.z_c is not None:
             row.update(
-                mass_err=c.mass / setup.mass - 1.0,
-                z_c_err=c.z_c / setup.z_c - 1.0,
-                theta_star_err=c.theta_star / setup.theta_star - 1.0,
-                mass_covered=bool(c.mass_ci95[0] <= setup.mass <= c.mass_ci95[1]),
-                z_c_covered=bool(c.z_c_ci95[0] <= setup.z_c <= c.z_c_ci95[1]),
+                mass_err=c.mass / row["mass_true"] - 1.0,
+                z_c_err=c.z_c / row["z_c_true"] - 1.0,
+                theta_star_err=math.degrees(c.theta_star) / row["theta_star_true"] - 1.0,
+                mass_covered=bool(c.mass_ci95[0] <= row["mass_true"] <= c.mass_ci95[1]),
+                z_c_covered=bool(c.z_c_ci95[0] <= row["z_c_true"] <= c.z_c_ci95[1]),
             )

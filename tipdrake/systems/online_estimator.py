@@ -16,6 +16,15 @@ from tipdrake.mechanics import PivotGeometry
 from tipdrake.trial import TrialMeta
 
 
+class _HeldRows(list):
+    """The rows waiting for their wrench; shared, not copied, like the OnlineEstimator
+    (Drake copies abstract state on every unrestricted update, and a deep copy of rows of
+    arrays 500 times a second cost more than the estimator's own work on them)."""
+
+    def __deepcopy__(self, memo) -> _HeldRows:
+        return self
+
+
 class OnlineTipEstimator(LeafSystem):
     """Per-sample update at the F/T rate; a full fit every `fit_period_s` once the retract
     has begun. Ports: docs/contracts.md (experiment systems)."""
@@ -56,9 +65,8 @@ class OnlineTipEstimator(LeafSystem):
         # reading is not a force on the object).
         self._phase = self.DeclareVectorInputPort("phase", 1)
         self._state = self.DeclareAbstractState(AbstractValue.Make(self._fresh()))
-        # The last wrench_lag_ticks rows of the other inputs, oldest first (a list mutated in
-        # place: setting a new value would copy it every sample).
-        self._held = self.DeclareAbstractState(AbstractValue.Make([]))
+        # The last wrench_lag_ticks rows of the other inputs, oldest first, mutated in place.
+        self._held = self.DeclareAbstractState(AbstractValue.Make(_HeldRows()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._on_sample)
         self.DeclarePeriodicUnrestrictedUpdateEvent(fit_period_s, 0.0, self._on_fit)
         state_ticket = {self.abstract_state_ticket(self._state)}
