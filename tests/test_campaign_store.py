@@ -26,7 +26,7 @@ def _row(index: int, **values) -> dict:
         mass_err=0.01, z_c_err=-0.01, theta_star_err=0.004,
         mass_covered=True, z_c_covered=False, max_theta_deg=20.0, margin_deg=6.0,
         table_friction_true=row["table_friction"], cycle_s=9.0, sim_s=12.0, wall_s=20.0,
-        safety_code="", fault_reached=row["fault"] != "none",
+        safety_code="", fault_reached=row["fault"] != "none", warnings="",
     )  # fmt: skip
     row.update(values)
     row["reason_code"] = reason_code(row["stage"], row["reason"], row["safety_code"])
@@ -73,8 +73,10 @@ def test_outcomes_and_reasons_are_tallied():
     assert reason_code("run", "") == ""
     base = {"fault": "ft_spike", "toppled": False, "stage": "run", "fault_reached": True}
     assert fault_outcome({**base, "status": "refused"}) == "stopped"
-    ok = {**base, "status": "ok", "mass_err": 0.01, "z_c_err": -0.02}
+    ok = {**base, "status": "ok", "mass_err": 0.01, "z_c_err": -0.02, "warnings": ""}
     assert fault_outcome(ok) == "harmless"
+    assert fault_outcome({**ok, "warnings": "tilt_gap,force_spikes"}) == "reported"
+    assert fault_outcome({**ok, "warnings": "tilt_gap", "z_c_err": 0.08}) == "undetected"
     assert fault_outcome({**ok, "z_c_err": 0.08}) == "undetected"
     assert fault_outcome({**ok, "fault_reached": False}) == "not reached"
     assert fault_outcome({**base, "status": "refused", "toppled": True}) == "toppled"

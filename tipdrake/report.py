@@ -19,7 +19,7 @@ def estimate_table(est: Estimate, label: str = "") -> str:
         lines.append(label)
     if not est.ok:
         lines.append(f"status: REFUSED — {est.reason}")
-        lines.extend(f"note: {n}" for n in est.notes)
+        _notes(est, lines)
         return "\n".join(lines)
     if est.moments_only:
         return _moments_table(est, lines)
@@ -51,8 +51,15 @@ def estimate_table(est: Estimate, label: str = "") -> str:
         f"{1e3 * est.combined.friction_arm:.1f} mm   fit {est.fit_ms:.1f} ms"
     )
     lines.append(tail)
-    lines.extend(f"note: {n}" for n in est.notes)
+    _notes(est, lines)
     return "\n".join(lines)
+
+
+def _notes(est: Estimate, lines: list[str]) -> None:
+    """The estimate's warnings, then its notes: a warning is about the rig, a note about
+    how the estimate was made."""
+    lines.extend(f"warning: {w.message}" for w in est.warnings)
+    lines.extend(f"note: {n}" for n in est.notes)
 
 
 def _moments_table(est: Estimate, lines: list[str]) -> str:
@@ -69,7 +76,7 @@ def _moments_table(est: Estimate, lines: list[str]) -> str:
             t += " " + _ci(r.theta_star_ci95, 180 / np.pi, "{:.2f}")
         lines.append(f"{name:<10} {md:<26} {mz:<26} {t:<24}")
     lines.append(f"F_max {est.f_max:.3f} N   max tilt {np.rad2deg(est.max_theta):.2f} deg")
-    lines.extend(f"note: {n}" for n in est.notes)
+    _notes(est, lines)
     return "\n".join(lines)
 
 

@@ -198,15 +198,16 @@ def write_report(rows: list[dict], out: Path, settings: dict) -> Path:
     )
     if s["faults"]:
         lines += ["## Injected faults and how they ended", ""]
-        outcomes = ("stopped", "harmless", "undetected", "toppled", "not reached")
+        outcomes = ("stopped", "reported", "harmless", "undetected", "toppled", "not reached")
         kinds = sorted({k for k, _ in s["faults"]})
         lines += _table(
             ["fault", *outcomes],
             [[k, *(s["faults"].get((k, o), 0) for o in outcomes)] for k in kinds],
         )
         lines += [
-            "stopped: refused with its reason; harmless: accepted within "
-            f"{100 * ACCURATE:.0f} %; undetected: accepted but off by more; not reached: "
+            "stopped: refused with its reason; reported: accepted, with the estimate's "
+            f"warning naming it; harmless: accepted within {100 * ACCURATE:.0f} %, no warning; "
+            "undetected: accepted, off by more, no warning; not reached: "
             "refused before motion, or the push had ended before the fault's onset.",
             "",
         ]

@@ -48,10 +48,19 @@ def reason_code(stage: str, reason: str, safety_code: str = "") -> str:
     return "estimate: " + reason.split(":")[0].split("(")[0].strip()[:40]
 
 
+# The estimate's warning that names a fault the trial survived (tipdrake.estimation.anomalies)
+FAULT_WARNINGS = {
+    FaultKind.FT_SPIKE.value: "force_spikes",
+    FaultKind.TAG_DROPOUT.value: "tilt_gap",
+    FaultKind.CAMERA_STALL.value: "tilt_gap",
+}
+
+
 def fault_outcome(row: dict) -> str:
-    """How an injected fault ended: stopped (a refusal), harmless (accepted and accurate),
-    undetected (accepted but wrong), toppled, or not reached (refused before motion, or
-    timed after the push had ended)."""
+    """How an injected fault ended: stopped (a refusal), reported (accepted, with the
+    estimate's warning naming it), harmless (accepted within ACCURATE, no warning),
+    undetected (accepted, off by more, no warning), toppled, or not reached (refused before
+    motion, or timed after the push had ended)."""
     if row["fault"] == "none":
         return ""
     if row["toppled"]:
@@ -59,6 +68,8 @@ def fault_outcome(row: dict) -> str:
     if row["stage"] in ("before_motion", "error") or not row["fault_reached"]:
         return "not reached"
     if row["status"] == "ok":
+        if FAULT_WARNINGS.get(row["fault"], "") in row["warnings"].split(","):
+            return "reported"
         worst = max(abs(row["mass_err"]), abs(row["z_c_err"]))
         return "harmless" if worst < ACCURATE else "undetected"
     return "stopped"
@@ -95,7 +106,7 @@ def run_spec(spec: TrialSpec, objects_dir: Path) -> dict:
         mass_covered=False, z_c_covered=False,
         max_theta_deg=math.nan, margin_deg=math.nan, table_friction_true=spec.table_friction,
         cycle_s=math.nan, sim_s=math.nan, wall_s=math.nan, safety_code="",
-        fault_reached=False,
+        fault_reached=False, warnings="",
     )  # fmt: skip
     start = time.perf_counter()
     try:
@@ -204,6 +215,7 @@ def _run(spec: TrialSpec, objects_dir: Path, row: dict) -> None:
         sim_s=result.sim_s,
         safety_code=safety.name if safety != FaultCode.NONE else "",
     )
+    row["warnings"] = ",".join(w.code for w in result.offline.warnings)
     if result.offline.ok:
         c = result.offline.combined
         row.update(mass_est=c.mass, z_c_est=c.z_c, theta_star_est=math.degrees(c.theta_star))

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tipdrake.estimation.anomalies import sensor_anomalies
 from tipdrake.estimation.conditioning import (
     FilterSettings,
     block_all,
@@ -46,11 +47,7 @@ class EstimatorSettings:
     # rad: tipping samples below this tilt (or a fifth of the trial's largest, if less) are
     # left out of the fit. Until the base has lifted clear, the table still bears on a strip
     # inside the pivot edge (a compliant base, a rounded edge): its reaction has a torque
-    # about the pivot line that the model has no term for. Measured in simulation on the box
-    # (the plant's contact forces): 3 mN m at 0.2 deg, 0.5 at 1 deg, 0.2 beyond 3 deg,
-    # against m g d = 300 mN m. Leaving them out moved the noiseless box's z_c at eta 0.65
-    # from -0.16 to -0.03 % at constant speed, from -1.01 to -0.28 % under the MPC (which
-    # starts slowly, so more of its samples lie there).
+    # about the pivot line that the model has no term for (CHANGELOG.md has what it cost).
     min_fit_tilt: float = float(np.deg2rad(1.0))
     # With the log's tool_mass, the object's inertia about the pivot is taken as (1 + ratio)
     # m (d^2 + z_c^2): a uniform box's own inertia about its CoM is 1/3 of its CoM's
@@ -223,6 +220,7 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         seg = segment(t, force_raw, p, geometry.push_direction)
     except ValueError as e:
         raise Refused(str(e)) from None
+    out.warnings.extend(sensor_anomalies(trial, t[seg.contact[0]], t[seg.contact[1] - 1]))
     if seg.baseline_from == "none":
         out.notes.append("no force samples out of contact: the log's tare is trusted as is")
     requested = trial.meta.extra.get("eta_requested")
@@ -245,7 +243,7 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     # Tag frames: rest (out of contact, with margin) and tipping windows, by time.
     frames = tag_frames(trial.theta, trial.fresh)
     # A frame is dated when it was captured: a camera's latency would otherwise lag the tag
-    # behind the kinematic tilt it anchors (0.6 % on the box at eta 0.5 for 30 ms).
+    # behind the kinematic tilt it anchors.
     t_fr, th_fr = trial.t[frames], trial.theta[frames]
     margin = 0.2
 
@@ -274,7 +272,7 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     # A tag that reads the same while the object rests repeats one value, and frames found
     # by a change of value undercount the rest (an ideal tag gives one frame), which would
     # leave the tilt's zero unpinned. The camera's rate (from the tipping frames) over the
-    # rest time counts them: a noiseless synthetic box went from m -0.9 % to -0.1 %.
+    # rest time counts them.
     n_tip = int(tip_fr.sum())
     span = float(np.ptp(t_fr[tip_fr])) if n_tip > 1 else 0.0
     rest_s = float(np.count_nonzero(at_rest(trial.t) & trial.fresh)) / trial.sample_rate

@@ -1,0 +1,88 @@
+"""Sensor anomalies that an estimate survives but reports: F/T spikes and gaps in the tilt.
+
+The fit drops short F/T spikes (its median filter) and bridges a gap in the tag's frames
+with the contact kinematics, so a trial with either can still be accurate. Both are faults
+of the rig all the same (a loose cable, a lost tag, a stalled camera), and an estimate that
+kept quiet about a short one would keep quiet about the cause of the next, longer one.
+Each becomes an entry in the estimate's `warnings`; neither changes the numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import median_filter
+
+from tipdrake.estimation.pivot_check import EstimateWarning
+from tipdrake.trial import Trial
+
+# Samples in the running median a spike is measured against: it passes through any spike
+# of up to half its length (10 ms at 500 Hz) and, unlike a mean, keeps a step a step.
+SPIKE_WINDOW = 11
+SPIKE_SDS = 8.0  # robust SDs of the residual (no false alarm in a Gaussian log's length)
+SPIKE_MIN_N = 1.0  # N: and never less, so a noiseless log flags nothing but a real jump
+# s without a fresh tag frame in contact, beyond the usual frame age: several times a
+# frame period, so the odd run of dropped frames a real tracker has is not flagged
+TILT_GAP_S = 0.25
+
+
+def force_spikes(force: np.ndarray) -> EstimateWarning | None:
+    """A warning when F/T samples leave their running median by more than the threshold."""
+    if len(force) < SPIKE_WINDOW:
+        return None
+    residual = force - median_filter(force, size=(SPIKE_WINDOW, 1), mode="nearest")
+    sd = 1.4826 * np.median(np.abs(residual), axis=0)
+    limit = np.maximum(SPIKE_SDS * sd, SPIKE_MIN_N)
+    out = np.abs(residual) > limit
+    spikes = np.flatnonzero(out.any(axis=1))
+    if len(spikes) == 0:
+        return None
+    largest = float(np.max(np.linalg.norm(residual[spikes], axis=1)))
+    return EstimateWarning(
+        "force_spikes",
+        f"{len(spikes)} F/T samples left their neighbours' median by up to {largest:.1f} N "
+        f"(limit {float(np.min(limit)):.2f} N): the fit's median filter dropped them; check "
+        "the sensor's cable and connector",
+    )
+
+
+def tilt_gap(trial: Trial, t_from: float, t_to: float) -> EstimateWarning | None:
+    """A warning when the tilt went without a fresh frame for TILT_GAP_S in contact.
+
+    With a logged tilt age the gap is its largest excess over its median (a stalled camera
+    and a lost tag both age the frame); without one, the longest run of samples with the tag
+    not visible (a stalled camera that still reports a tag cannot be told from a still one).
+    """
+    inside = (trial.t >= t_from) & (trial.t <= t_to)
+    if np.count_nonzero(inside) < 2:
+        return None
+    if trial.tilt_age is not None:
+        age = trial.tilt_age[inside]
+        age = age[np.isfinite(age)]
+        gap = float(np.max(age) - np.median(age)) if len(age) else 0.0
+        what = "no fresh tag frame"
+    else:
+        lost = ~trial.fresh[inside]
+        gap = _longest_run(lost) / trial.sample_rate
+        what = "the tag was not seen"
+    if gap <= TILT_GAP_S:
+        return None
+    return EstimateWarning(
+        "tilt_gap",
+        f"{what} for {gap:.2f} s in contact (limit {TILT_GAP_S:.2f} s): the kinematic tilt "
+        "bridged it; check the tag's view and the camera",
+    )
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    """Length of the longest run of True in mask."""
+    if not mask.any():
+        return 0
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return int(np.max(ends - starts))
+
+
+def sensor_anomalies(trial: Trial, t_from: float, t_to: float) -> list[EstimateWarning]:
+    """The anomaly warnings of a trial whose contact lasts from t_from to t_to (s)."""
+    found = (force_spikes(trial.force), tilt_gap(trial, t_from, t_to))
+    return [w for w in found if w is not None]
