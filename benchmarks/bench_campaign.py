@@ -2,6 +2,7 @@
 from, side by side in one run.
 
     python benchmarks/bench_campaign.py [--n 20] [--seed 0] [--baseline REV] [--scaling N]
+                                        [--record]
 
 (--n 0 with --scaling N measures the scaling alone.)
 
@@ -18,6 +19,7 @@ trial's wall time on its worker is one core's time; trials per core-hour is
 3600 N / (sum of wall times). Prints each trial's pair, both throughputs, their ratio and
 each side's accuracy. --scaling N then runs N trials on 1 and on 2 workers through the
 campaign's own engine and prints each one's trials per wall-clock hour and the speed-up.
+--record writes the ratio into docs/performance.md's headline figures and the README's copy.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ import numpy as np
 from tipdrake.campaign.engine import run_local
 from tipdrake.campaign.plan import draw_spec
 from tipdrake.campaign.run_spec import prepare_trial, run_spec
+from tipdrake.reproduce.readme import record_headline, update_headline
 
 # main when the campaigns issue was filed
 BASELINE_REV = "42ce9af"
@@ -130,16 +133,27 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--baseline", default=BASELINE_REV, metavar="REV")
     parser.add_argument("--scaling", type=int, default=0, metavar="N")
+    parser.add_argument("--record", action="store_true", help="write the headline figure")
     args = parser.parse_args()
     objects = Path(tempfile.mkdtemp(prefix="bench_campaign_"))
     if args.n:
-        _side_by_side(_fixed_campaign(args.seed, args.n, objects), objects, args.baseline)
+        trials = _fixed_campaign(args.seed, args.n, objects)
+        ratio = _side_by_side(trials, objects, args.baseline)
+        if args.record:
+            performance = REPO / "docs" / "performance.md"
+            record_headline(
+                performance,
+                "campaign trials per core-hour",
+                f"{ratio:.2f}x on {len(trials)} trials (seed {args.seed}), side by side",
+            )
+            update_headline(REPO / "README.md", performance)
     if args.scaling:
         specs = [spec for spec, _ in _fixed_campaign(args.seed, args.scaling, objects)]
         _scaling(specs, objects)
 
 
-def _side_by_side(trials: list[tuple], objects: Path, rev: str) -> None:
+def _side_by_side(trials: list[tuple], objects: Path, rev: str) -> float:
+    """Runs the pairs, prints them and the totals; returns the throughput ratio."""
     tree = _baseline_tree(rev)
     print(f"{len(trials)} trials, current code against {rev}, two at a time", flush=True)
     work = []
@@ -178,7 +192,9 @@ def _side_by_side(trials: list[tuple], objects: Path, rev: str) -> None:
             f"{label:<8} {rate[side]:6.1f} trials per core-hour ({core_s:.0f} core-s); "
             f"{len(ok)}/{len(r)} accepted, {sum(bool(x['toppled']) for x in r)} toppled; {stats}"
         )
-    print(f"throughput ratio current / {rev}: {rate['current'] / rate['baseline']:.2f}")
+    ratio = rate["current"] / rate["baseline"]
+    print(f"throughput ratio current / {rev}: {ratio:.2f}")
+    return ratio
 
 
 def _scaling(specs, objects: Path) -> None:

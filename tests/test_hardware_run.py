@@ -395,6 +395,6 @@ def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, c
     # The two runs' noise realisations differ (the rig draws its own per record), which
     # alone spreads z_c by about 0.5 % (SD); a PC loop that runs late (a loaded machine:
     # the suite's other worker and the rig on two cores) adds a bias of up to 2 %
-    # (README's measured figures give the unloaded spread), hence 3 %.
+    # (docs/performance.md gives the unloaded spread), hence 3 %.
     assert got["mass"] == pytest.approx(expected.mass, rel=0.03)
     assert got["z_c"] == pytest.approx(expected.z_c, rel=0.03)

@@ -1,50 +1,23 @@
 """The MPC's cycle budget: how long its retract can afford to dwell at the top of the tilt (pure).
 
-The MPC has to finish its cycle in at most half the time of the paper's constant-speed push
-(issue 4); on the short tilt ranges (eta 0.65) it has about half the samples, and the ends
-of the range carry the information. So where its push has reversed, it sets a deadline,
+The MPC has to finish its cycle in at most half the time of the paper's constant-speed
+push; on the short tilt ranges (eta 0.65) it has about half the samples, and the ends of
+the range carry the information. So where its push has reversed, it sets a deadline,
 `SpeedLimits.cycle_budget` of the constant speed's cycle predicted from that reversal
 point, and the finger dwells, holding still (the object rests on it at the top tilt), for
 at most `SpeedLimits.top_dwell_s`, as long as the rest of the retract, at its default
 speeds, still ends by the deadline. The retract's other end is slow already.
 
-The constant speed's cycle is predicted from where the push reversed, not from where the
-trigger fired: both controllers stop at the same tilt (the noiseless bench's maximum
-tilts agree within -0.08 to +0.03 deg), while the MPC meets its trigger faster and so
-further from its stop. With the constant speed's own braking, reversal and stop at a_max,
-the prediction is within 1 % of the constant speed's measured cycle on the 12 noiseless
-bench pairs (-0.8 to +0.3 % from the logged fingertip positions); from the trigger point
-without them, it was 1.4-5.6 % short, and the flashlight at eta 0.65 got no dwell (0.46 of
-the constant cycle; 0.48 with a 0.13 s dwell now). Only the three pairs whose dwell was
-short changed (the other nine runs are bit-identical); 1000 replayed-noise draws put them
-closer to the constant speed's accuracy: the flashlight at eta 0.65 from +0.126 to +0.088
-points behind, at eta 0.5 from +0.011 to +0.003, the heart at eta 0.65 from +0.040 to
-+0.036.
+Why from the reversal point and not from the trigger: both controllers stop at the same
+tilt, while the MPC meets its trigger faster and so further from its stop; predicted with
+the constant speed's own braking, reversal and stop at a_max, the budget matches the
+constant speed's measured cycle (benchmarks/bench_closed_loop.py prints both).
 
-A dwell puts its samples at the top tilt itself. The slow band it replaced (the retract's
-first degree at v_cautious, checked every period against the same deadline) spread them
-below it, and its braking and speeding up cost time besides. Measured on the noiseless
-bench logs (benchmarks/bench_closed_loop.py, 1000 replayed-noise draws per pair): accuracy
-equal or better on 11 of 12 pairs (0.002 points worse on the flashlight at eta 0.1), the
-heart at eta 0.65 from +0.06 to +0.04 points behind the constant speed, and cycles up to
-1.0 s shorter (none longer by more than 0.01 s).
-
-The dwell's cap, top_dwell_s, is 2 s: since the online estimator calls tipping from the
-tilt as well (tipdrake.estimation.online), the MPC leaves the cautious speed sooner (on the
-noiseless bench by 0.5-0.9 s then; 0.3-0.8 s on the box, the flashlight and the heart now,
-at 1.4-1.5 deg of tilt instead of 1.7-2.8), and a 0.5 s cap left most of that time unspent
-while the slow first degrees of the push were gone. Measured on the 12 noiseless bench
-pairs with 1000 replayed-noise draws each, with the force model still fitted from the
-tipping call on, the MPC's gap to the constant speed's accuracy with a cap of 0.5 / 1 / 2
-s: the flashlight at eta 0.65 +0.039 / +0.002 / +0.002 points (+0.088 before the tilt
-call), the heart at eta 0.65 +0.113 / +0.040 / +0.011 (+0.036), every other pair better at
-every cap. The longer dwells cost the long ranges part of their lead (the monitor at eta
-0.65 -0.16 / -0.10 / -0.03 points) and lengthen their cycles (the box at eta 0.1 by 1.5 s,
-to 0.36 of the constant cycle), but the short ranges, bound by the budget, need them. With
-the force model then fitted from the offline fit's 1 deg cut on, once its tilts spread by
-0.1 deg (tipdrake.estimation.online), at 2 s: the flashlight at eta 0.65 +0.028 +- 0.033
-points and at eta 0.1 +0.004 +- 0.012, the heart at eta 0.65 -0.017 +- 0.025, every other
-pair 0.011-0.132 better.
+Why a dwell: it puts its samples at the top tilt itself, where the slope information lies,
+instead of spreading them below it as a slow band would, and it costs no braking and speeding
+up. Why a cap of 2 s: the online estimator calls tipping early (from the tilt as well as the
+force), so the push leaves its cautious speed early, and the short ranges, bound by the
+budget, need that time at the top. CHANGELOG.md has the measurements behind both choices.
 
 The dwell is decided once, on where the fingertip is when it reverses, so what the
 prediction leaves out of the braking before it is paid for already. The prediction is

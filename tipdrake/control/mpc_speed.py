@@ -39,32 +39,22 @@ feasible and the finger brakes as hard as allowed.
 Whatever the model's error, the overshoot past the true trigger tilt stays below
 omega_max (latency_s + v_max / (2 a_max)), 1.3 deg by default, since the speed never
 exceeds the tipping-rate cap: the finger keeps its speed for latency_s, then stops at
-a_max. A good model brings it down to dtheta_dx v_min (latency_s + v_min / (2 a_max)),
-~0.1 deg for the box; measured on the noiseless bench, 0.19-0.35 deg past the logged tilt at
-the trigger call (the call comes at 7.7-11 mm/s, below).
+a_max. A good model brings it down to dtheta_dx v_min (latency_s + v_min / (2 a_max)).
 v_min is the paper's 5 mm/s: the push reaches the trigger as the constant-speed baseline
-does, so it overshoots no further than the baseline and the fit sees the same tilt range.
-Crawling in at 2 mm/s had cut that range by 0.1-0.4 deg, and the slope (z_c) information
-grows with the range squared (measured: the flashlight's z_c SD at eta 0.65 under replayed
-noise fell from 1.66 to 1.53 %, the constant speed's being 1.26 %). Measured on the
-noiseless bench, the trigger in fact fires while the push still brakes towards v_min, at
-7.7-11 mm/s: the measured crossing comes before the model's (by estimate, the braking
-object's inertia lowers the contact force by a few mN), and the longer stop makes up for it:
-the maximum tilts are within -0.08 to +0.03 deg of the constant speed's.
+does, so it overshoots no further than the baseline and the fit sees the same tilt range
+(a slower crawl-in cuts the range, and the slope's (z_c's) information grows with the
+range squared).
 
 The retract uses the same quasistatic limits without the F_safe constraint: the retract data
 are fitted too (`retract_speed`). It ends as the push began, slowly: the ends of the tilt
 range carry the information (the low end most of the mass's), so from `settle_tilt` down
 to the estimator's fit cut (`fit_tilt`) it runs at most at v_cautious, the paper's speed.
-Measured (benchmarks/bench_closed_loop.py --noiseless --replay-noise 200): the MPC's mass
-bias under noise was 0.02-0.14 points below the constant speed's on 11 of 12 pairs, and is
-now within 0.09 of it, on either side. Once the fingertip is behind the point where it
-first touched the face it is out of contact, and returns at v_free (and a_free); below the
-fit cut it speeds up at a_exit. Those pay for the slow end and the faster crawl-in. What
-is left of the cycle budget (`cycle_budget` of the constant speed's cycle, predicted where
-the push reversed: tipdrake.control.cycle_budget) buys a dwell there, at most
-`top_dwell_s`: the slope (z_c) information lies at the top of the range as the mass's lies
-at its low end.
+Once the fingertip is behind the point where it first touched the face it is out of contact,
+and returns at v_free (and a_free); below the fit cut it speeds up at a_exit. Those pay for
+the slow end and the faster crawl-in. What is left of the cycle budget (`cycle_budget` of
+the constant speed's cycle, predicted where the push reversed:
+tipdrake.control.cycle_budget) buys a dwell there, at most `top_dwell_s`: the slope (z_c)
+information lies at the top of the range as the mass's lies at its low end.
 """
 
 from __future__ import annotations

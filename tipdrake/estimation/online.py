@@ -35,15 +35,13 @@ class OnlineConfig:
     # or by drop_sds SDs of its noise (measured out of contact), whichever is more. The
     # force peaks where tipping starts (it rises while the contact loads), so this comes
     # after the peak; the noise floor matters on a soft contact, whose slow loading ramp
-    # noise can dip below its running maximum (at k = 100 N/m and the default noise a bare
-    # 10 % rule called tipping 2 s before the peak). The tilt: low-passed over
-    # tipping_tau_s, it rose above its mean at rest by tilt_sds SDs of its noise there
-    # (measured out of contact, so the tag's residual zero offset and its noise on this rig
-    # set the bar) and by at least min_tilt. On an object whose force falls slowly, 5 %
-    # comes late: the flashlight's at 1.6 deg (of 5.6 at eta 0.65), where its tilt passed
-    # 0.25 deg 0.9 s before. The force model is fitted only from the call (and
-    # min_model_tilt) on, and the MPC pushes at the cautious speed until it is. F_max is
-    # tracked until the force's own call, whichever sign came first.
+    # noise can dip below its running maximum. The tilt: low-passed over tipping_tau_s, it
+    # rose above its mean at rest by tilt_sds SDs of its noise there (measured out of
+    # contact, so the tag's residual zero offset and its noise on this rig set the bar) and
+    # by at least min_tilt; on an object whose force falls slowly the tilt's sign comes
+    # first. The force model is fitted only from the call (and min_model_tilt) on, and the
+    # MPC pushes at the cautious speed until it is. F_max is tracked until the force's own
+    # call, whichever sign came first.
     min_drop: float = 0.05
     drop_sds: float = 6.0
     tilt_sds: float = 6.0

@@ -1,9 +1,11 @@
-"""`python -m tipdrake.reproduce --readme-table DIR | --report DIR | --update-readme DIR`.
+"""`python -m tipdrake.reproduce --readme-table DIR | --report DIR | --update-readme DIR |
+--update-headline`.
 
 --readme-table prints the headline table (markdown) of DIR/results.csv, so the README's
 "Results" section is generated from a sweep's output, never typed. --report re-draws the
 figures and report.md of DIR from its results.csv without simulating anything.
 --update-readme writes DIR's headline table into README.md between its results markers.
+--update-headline copies docs/performance.md's headline figures into README.md.
 """
 
 from __future__ import annotations
@@ -24,7 +26,22 @@ def main(argv: list[str] | None = None) -> int:
     group.add_argument(
         "--update-readme", metavar="DIR", help="write DIR's headline table into README.md"
     )
+    group.add_argument(
+        "--update-headline",
+        action="store_true",
+        help="copy docs/performance.md's headline figures into README.md",
+    )
     args = parser.parse_args(argv)
+    if args.update_headline:
+        from tipdrake.reproduce.readme import update_headline
+
+        try:
+            update_headline(Path("README.md"), Path("docs") / "performance.md")
+        except UsageError as e:
+            print(f"{parser.prog}: error: {e}", file=sys.stderr)
+            return 2
+        print("README.md: headline figures updated")
+        return 0
     out_dir = Path(args.readme_table or args.report or args.update_readme)
     try:
         if not (out_dir / RESULTS_CSV).is_file():

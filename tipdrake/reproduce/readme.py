@@ -31,3 +31,43 @@ def current_block(readme: Path) -> str:
 def update_readme(readme: Path, out_dir: Path) -> None:
     text = readme.read_text()
     readme.write_text(text.replace(current_block(readme), results_block(out_dir)))
+
+
+# The README's headline figures are a copy of docs/performance.md's block between these
+# markers: figures are measured and recorded in one place, and shown in the other.
+HEADLINE_BEGIN = "<!-- headline:begin -->"
+HEADLINE_END = "<!-- headline:end -->"
+
+
+def _block(path: Path, begin: str, end: str) -> str:
+    text = path.read_text()
+    if begin not in text or end not in text:
+        raise UsageError(f"{path}: no headline markers ({begin} ... {end})")
+    start = text.index(begin)
+    return text[start : text.index(end, start) + len(end)]
+
+
+def headline_block(path: Path) -> str:
+    """The headline table of a README or of docs/performance.md, markers included."""
+    return _block(path, HEADLINE_BEGIN, HEADLINE_END)
+
+
+def update_headline(readme: Path, performance: Path) -> None:
+    """Copy performance's headline block into readme."""
+    text = readme.read_text()
+    readme.write_text(text.replace(headline_block(readme), headline_block(performance)))
+
+
+def record_headline(performance: Path, what: str, measured: str) -> None:
+    """Set the `measured` cell of the headline row whose first cell starts with `what`
+    (benchmarks call this, so a headline figure is written by what measured it)."""
+    block = headline_block(performance)
+    rows = block.splitlines()
+    hits = [i for i, row in enumerate(rows) if row.startswith(f"| {what}")]
+    if len(hits) != 1:
+        raise UsageError(f"{performance}: {len(hits)} headline rows start with {what!r}")
+    cells = rows[hits[0]].split(" | ")
+    cells[1] = measured.replace("|", "/")
+    rows[hits[0]] = " | ".join(cells)
+    text = performance.read_text()
+    performance.write_text(text.replace(block, "\n".join(rows)))
