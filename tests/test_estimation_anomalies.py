@@ -38,7 +38,7 @@ def test_a_force_spike_is_reported_and_dropped_by_the_fit():
     assert spiked.ok
     codes = [w.code for w in spiked.warnings]
     assert codes == ["force_spikes"], codes
-    assert "3 F/T samples" in spiked.warnings[0].message
+    assert "jumped 2 times" in spiked.warnings[0].message  # up, and down again
     for k in ("mass", "z_c"):
         got, ref = getattr(spiked.combined, k), getattr(clean.combined, k)
         assert abs(got / ref - 1.0) < 0.002, (k, got, ref)

@@ -1,47 +1,45 @@
 """Sensor anomalies that an estimate survives but reports: F/T spikes and gaps in the tilt.
 
-The fit drops short F/T spikes (its median filter) and bridges a gap in the tag's frames
-with the contact kinematics, so a trial with either can still be accurate. Both are faults
-of the rig all the same (a loose cable, a lost tag, a stalled camera), and an estimate that
-kept quiet about a short one would keep quiet about the cause of the next, longer one.
-Each becomes an entry in the estimate's `warnings`; neither changes the numbers.
+A fit survives short F/T spikes (its median filter and robust loss) and bridges a gap in
+the tag's frames with the contact kinematics, so a trial with either can still be accurate.
+Both are faults of the rig all the same (a loose cable, a lost tag, a stalled camera), and
+an estimate that kept quiet about a short one would keep quiet about the cause of the next,
+longer one. Each becomes an entry in the estimate's `warnings`; neither changes the numbers.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import median_filter
 
 from tipdrake.estimation.pivot_check import EstimateWarning
 from tipdrake.trial import Trial
 
-# Samples in the running median a spike is measured against: it passes through any spike
-# of up to half its length (10 ms at 500 Hz) and, unlike a mean, keeps a step a step.
-SPIKE_WINDOW = 11
-SPIKE_SDS = 8.0  # robust SDs of the residual (no false alarm in a Gaussian log's length)
-SPIKE_MIN_N = 1.0  # N: and never less, so a noiseless log flags nothing but a real jump
+# A spike is a jump between consecutive F/T samples (up, and down again) that noise does not
+# make: a difference beyond SPIKE_SDS robust SDs of the differences, and never below
+# SPIKE_MIN_N, so a noiseless log flags nothing but a real jump. The object's own force
+# changes by far less from one sample to the next at any push speed.
+SPIKE_SDS = 8.0
+SPIKE_MIN_N = 1.0  # N
 # s without a fresh tag frame in contact, beyond the usual frame age: several times a
 # frame period, so the odd run of dropped frames a real tracker has is not flagged
 TILT_GAP_S = 0.25
 
 
 def force_spikes(force: np.ndarray) -> EstimateWarning | None:
-    """A warning when F/T samples leave their running median by more than the threshold."""
-    if len(force) < SPIKE_WINDOW:
+    """A warning when the F/T force jumps between consecutive samples beyond the threshold."""
+    if len(force) < 3:
         return None
-    residual = force - median_filter(force, size=(SPIKE_WINDOW, 1), mode="nearest")
-    sd = 1.4826 * np.median(np.abs(residual), axis=0)
-    limit = np.maximum(SPIKE_SDS * sd, SPIKE_MIN_N)
-    out = np.abs(residual) > limit
-    spikes = np.flatnonzero(out.any(axis=1))
-    if len(spikes) == 0:
+    jump = np.abs(np.diff(force, axis=0))
+    limit = np.maximum(SPIKE_SDS * 1.4826 * np.median(jump, axis=0), SPIKE_MIN_N)
+    jumps = np.flatnonzero((jump > limit).any(axis=1))
+    if len(jumps) == 0:
         return None
-    largest = float(np.max(np.linalg.norm(residual[spikes], axis=1)))
+    largest = float(np.max(np.linalg.norm(jump[jumps], axis=1)))
     return EstimateWarning(
         "force_spikes",
-        f"{len(spikes)} F/T samples left their neighbours' median by up to {largest:.1f} N "
-        f"(limit {float(np.min(limit)):.2f} N): the fit's median filter dropped them; check "
-        "the sensor's cable and connector",
+        f"the F/T force jumped {len(jumps)} times between consecutive samples, by up to "
+        f"{largest:.1f} N (limit {float(np.min(limit)):.2f} N): spikes, not a force on the "
+        "object; check the sensor's cable and connector",
     )
 
 
