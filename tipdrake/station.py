@@ -32,6 +32,7 @@ from pydrake.common.schema import Transform
 from pydrake.common.value import AbstractValue
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import (
+    AddRigidHydroelasticProperties,
     ClippingRange,
     CollisionFilterDeclaration,
     ColorRenderCamera,
@@ -513,11 +514,38 @@ def _replace_proximity_property(scene_graph, plant, geometry_ids, group, name, v
         scene_graph.AssignRole(plant.get_source_id(), geometry_id, props, RoleAssign.kReplace)
 
 
+# m: the resolution hint a plain SDF's round collision shapes get as rigid hydroelastic
+# geometry; its rim (the pivot, on an upright cylinder) is a polygon this fine.
+PLAIN_SDF_MESH_HINT = 0.003
+
+
+def _complete_object_contact(scene_graph, plant, geometry_ids) -> None:
+    """Give a plain SDF's collision geometry what the station's contact needs: a rigid
+    hydroelastic representation where it declares none (Drake's point-contact fallback
+    makes a flat face on the table chatter) and a friction where it declares none (the
+    scenario's pair values replace it). An SDF that declares either keeps its own."""
+    inspector = scene_graph.model_inspector()
+    for geometry_id in geometry_ids:
+        props = inspector.GetProximityProperties(geometry_id)
+        changed = False
+        if not props.HasProperty("hydroelastic", "compliance_type"):
+            AddRigidHydroelasticProperties(PLAIN_SDF_MESH_HINT, props)
+            changed = True
+        if not props.HasProperty("material", "coulomb_friction"):
+            props.AddProperty("material", "coulomb_friction", CoulombFriction(1.0, 1.0))
+            changed = True
+        if changed:
+            scene_graph.AssignRole(plant.get_source_id(), geometry_id, props, RoleAssign.kReplace)
+
+
 def _object_friction(scene_graph, geometry_ids) -> float:
     props = scene_graph.model_inspector().GetProximityProperties(geometry_ids[0])
-    if props.HasProperty("material", "coulomb_friction"):
-        return props.GetProperty("material", "coulomb_friction").dynamic_friction()
-    raise UsageError("the object's collision geometry has no friction (drake:mu_dynamic)")
+    return props.GetProperty("material", "coulomb_friction").dynamic_friction()
+
+
+def has_tag(sdf_path) -> bool:
+    """Whether the object SDF carries an AprilTag visual (a visual named `*apriltag`)."""
+    return _tag_position_in_object(sdf_path) is not None
 
 
 def _tag_position_in_object(sdf_path) -> np.ndarray | None:
@@ -684,6 +712,9 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO @ X_OB)
 
     object_geometries = plant.GetCollisionGeometriesForBody(object_body)
+    if not object_geometries:
+        raise UsageError(f"{sdf_path}: the object has no collision geometry to push on")
+    _complete_object_contact(scene_graph, plant, object_geometries)
     mu_object = _object_friction(scene_graph, object_geometries)
     table_geometries = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("table", table))
     finger_geometries = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("finger", tool))

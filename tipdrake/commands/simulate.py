@@ -47,9 +47,10 @@ def register(subparsers) -> None:
     p.add_argument(
         "--tilt",
         choices=("truth", "vision"),
-        default="vision",
-        help="tilt from AprilTag detection on the simulated 30 fps camera (vision, default) "
-        "or from the object's pose with the tag noise model (truth: no rendering, faster)",
+        default=None,
+        help="tilt from AprilTag detection on the simulated 30 fps camera (vision, the "
+        "default for an object with a tag) or from the object's pose with the tag noise "
+        "model (truth: no rendering, faster; the default for an SDF without a tag)",
     )
     p.add_argument(
         "--scenario",
@@ -90,6 +91,31 @@ def _scenario(args):
     return scenario
 
 
+def _tilt_source(requested: str | None, scenario) -> str:
+    """--tilt as given; by default vision where the object carries a tag, else truth (with
+    a note), so any SDF runs. vision asked for an object without a tag is bad input: the
+    camera would see nothing to measure."""
+    from tipdrake.objects import resolve_object
+    from tipdrake.station import has_tag
+
+    if requested == "truth":
+        return requested
+    _, sdf_path, _ = resolve_object(scenario.object)
+    if has_tag(sdf_path):
+        return "vision"
+    if requested == "vision":
+        raise UsageError(
+            f"--tilt vision: {sdf_path} has no AprilTag visual (a visual named *apriltag); "
+            "use --tilt truth"
+        )
+    print(
+        f"note: {Path(sdf_path).name} has no AprilTag visual: the tilt comes from the object's "
+        "pose with the tag noise model (--tilt truth)",
+        file=sys.stderr,
+    )
+    return "truth"
+
+
 def run(args: argparse.Namespace) -> int:
     from tipdrake.control.safety_envelope import validate_eta
 
@@ -106,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         scenario=scenario,
         eta=eta,
         controller=args.controller,
-        tilt=args.tilt,
+        tilt=_tilt_source(args.tilt, scenario),
         seed=args.seed,
     )
     verdict = check_feasibility(config)
