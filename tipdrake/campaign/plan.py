@@ -29,9 +29,9 @@ FAULT_PROBABILITY = 0.5
 FAULT_DELAY_RANGE = (0.5, 6.0)  # s into the push
 CONTROLLERS = ("mpc", "constant")
 # A campaign trial is `simulate`'s, with settings that save time where it buys nothing
-# (benchmarks/bench_campaign.py measures them against the station's own, accuracy beside
-# throughput; docs/performance.md). The plant keeps the station's 1 ms step: light objects
-# are not simulated faithfully at 2 ms.
+# (benchmarks/bench_campaign.py measures throughput and accuracy against the code the
+# campaigns issue started from; docs/performance.md). The plant keeps the station's 1 ms
+# step: light objects are not simulated faithfully at 2 ms.
 # m, the fingertip ball's hydroelastic resolution hint (its model's is 4 mm)
 FINGERTIP_MESH_M = 0.006
 # m between the ball and the face at the start: a simulated face is where its model says
