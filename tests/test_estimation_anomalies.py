@@ -38,11 +38,14 @@ def test_a_force_spike_is_reported_and_dropped_by_the_fit():
     assert spiked.ok
     codes = [w.code for w in spiked.warnings]
     assert codes == ["force_spikes"], codes
-    assert "jumped 2 times" in spiked.warnings[0].message  # up, and down again
+    assert spiked.warnings[0].message.startswith("1 F/T spike of up to 6.0 N")
     for k in ("mass", "z_c"):
         got, ref = getattr(spiked.combined, k), getattr(clean.combined, k)
         assert abs(got / ref - 1.0) < 0.002, (k, got, ref)
     assert force_spikes(trial.force) is None
+    stepped = trial.force.copy()
+    stepped[i:] -= [2.0, 0.0, 0.0]  # a contact let go at once is a step, not a spike
+    assert force_spikes(stepped) is None
 
 
 def _tag_lost(trial, t_from: float, seconds: float, age: bool):

@@ -14,10 +14,12 @@ import numpy as np
 from tipdrake.estimation.pivot_check import EstimateWarning
 from tipdrake.trial import Trial
 
-# A spike is a jump between consecutive F/T samples (up, and down again) that noise does not
-# make: a difference beyond SPIKE_SDS robust SDs of the differences, and never below
-# SPIKE_MIN_N, so a noiseless log flags nothing but a real jump. The object's own force
-# changes by far less from one sample to the next at any push speed.
+# A spike leaves and comes back: a sample outside the range of the samples SPIKE_SPAN
+# before and after it, by more than noise makes (SPIKE_SDS robust SDs of the sample-to-sample
+# differences, and never below SPIKE_MIN_N, so a noiseless log flags nothing but a real
+# spike). A step (the object landing on the table, a contact let go) stays inside that
+# range, and the object's own force changes by far less over the span at any push speed.
+SPIKE_SPAN = 6  # samples: spikes up to 10 ms long at 500 Hz
 SPIKE_SDS = 8.0
 SPIKE_MIN_N = 1.0  # N
 # s without a fresh tag frame in contact, beyond the usual frame age: several times a
@@ -26,20 +28,26 @@ TILT_GAP_S = 0.25
 
 
 def force_spikes(force: np.ndarray) -> EstimateWarning | None:
-    """A warning when the F/T force jumps between consecutive samples beyond the threshold."""
-    if len(force) < 3:
+    """A warning when F/T samples leave the range of their neighbours beyond the threshold."""
+    k = SPIKE_SPAN
+    if len(force) < 2 * k + 1:
         return None
-    jump = np.abs(np.diff(force, axis=0))
-    limit = np.maximum(SPIKE_SDS * 1.4826 * np.median(jump, axis=0), SPIKE_MIN_N)
-    jumps = np.flatnonzero((jump > limit).any(axis=1))
-    if len(jumps) == 0:
+    before, mid, after = force[: -2 * k], force[k:-k], force[2 * k :]
+    above = mid - np.maximum(before, after)
+    below = np.minimum(before, after) - mid
+    out = np.maximum(np.maximum(above, below), 0.0)
+    noise = 1.4826 * np.median(np.abs(np.diff(force, axis=0)), axis=0)
+    limit = np.maximum(SPIKE_SDS * noise, SPIKE_MIN_N)
+    flagged = (out > limit).any(axis=1)
+    if not flagged.any():
         return None
-    largest = float(np.max(np.linalg.norm(jump[jumps], axis=1)))
+    spikes = int(np.count_nonzero(np.diff(flagged.astype(np.int8), prepend=0) == 1))
+    largest = float(np.max(np.linalg.norm(out[flagged], axis=1)))
     return EstimateWarning(
         "force_spikes",
-        f"the F/T force jumped {len(jumps)} times between consecutive samples, by up to "
-        f"{largest:.1f} N (limit {float(np.min(limit)):.2f} N): spikes, not a force on the "
-        "object; check the sensor's cable and connector",
+        f"{spikes} F/T spike{'s' if spikes > 1 else ''} of up to {largest:.1f} N (limit "
+        f"{float(np.min(limit)):.2f} N): not a force on the object; check the sensor's cable "
+        "and connector",
     )
 
 
