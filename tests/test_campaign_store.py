@@ -77,6 +77,8 @@ def test_outcomes_and_reasons_are_tallied():
     assert fault_outcome(ok) == "harmless"
     assert fault_outcome({**ok, "warnings": "tilt_gap,force_spikes"}) == "reported"
     assert fault_outcome({**ok, "warnings": "tilt_gap", "z_c_err": 0.08}) == "undetected"
+    # a sliding table that held has no warning of its own: survived, not reported
+    assert fault_outcome({**ok, "fault": "slide", "warnings": ""}) == "harmless"
     assert fault_outcome({**ok, "z_c_err": 0.08}) == "undetected"
     assert fault_outcome({**ok, "fault_reached": False}) == "not reached"
     assert fault_outcome({**base, "status": "refused", "toppled": True}) == "toppled"

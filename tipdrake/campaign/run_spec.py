@@ -68,7 +68,8 @@ def fault_outcome(row: dict) -> str:
     if row["stage"] in ("before_motion", "error") or not row["fault_reached"]:
         return "not reached"
     if row["status"] == "ok":
-        if FAULT_WARNINGS.get(row["fault"], "") in row["warnings"].split(","):
+        named = FAULT_WARNINGS.get(row["fault"])
+        if named is not None and named in row["warnings"].split(","):
             return "reported"
         worst = max(abs(row["mass_err"]), abs(row["z_c_err"]))
         return "harmless" if worst < ACCURATE else "undetected"
