@@ -435,7 +435,7 @@ def _egm_fault(td: HardwareTrialDiagram) -> RunFault | None:
 
 class _Watchdog:
     """Simulator monitor: ends the run on the hardware faults the controller cannot see
-    (a stale Net F/T stream out of the retract, no fresh tilt when the approach begins)
+    (a stale Net F/T stream out of the retract, no fresh tilt as the approach begins)
     and on an EGM fault, keeping the first one."""
 
     def __init__(self, td: HardwareTrialDiagram, hw: HardwareScenario):
@@ -445,6 +445,7 @@ class _Watchdog:
         self._stale = td.station.GetOutputPort("ft_sensor.stale")
         self._stale_since: float | None = None
         self._approach_checked = False
+        self._approach_start: float | None = None
         self.fault: RunFault | None = None
 
     def __call__(self, context) -> EventStatus:
@@ -469,14 +470,22 @@ class _Watchdog:
         else:
             self._stale_since = None
         if phase == Phase.APPROACH and not self._approach_checked:
-            self._approach_checked = True
+            # A fresh, visible tag frame within stale_tilt_s of the approach's start: one
+            # dropped frame is what a real tracker does every few frames, not a fault, and
+            # the finger covers a millimetre or two of its start gap meanwhile.
+            if self._approach_start is None:
+                self._approach_start = t
             tilt_context = td.tilt.GetMyContextFromRoot(context)
             visible = td.tilt.GetOutputPort("tag_visible").Eval(tilt_context)[0] > 0.5
             age = td.tilt.GetOutputPort("theta_age").Eval(tilt_context)[0]
-            if not visible or age > self._hw.safety.stale_tilt_s:
+            limit = self._hw.safety.stale_tilt_s
+            if visible and age <= limit:
+                self._approach_checked = True
+            elif t - self._approach_start > limit:
                 return RunFault(
                     "tilt_stale",
-                    f"no fresh tilt when the approach began (visible {visible}, age {age:.2f} s)",
+                    f"no fresh tilt within {limit:.2f} s of the approach's start (visible "
+                    f"{visible}, age {age:.2f} s)",
                 )
         return None
 
