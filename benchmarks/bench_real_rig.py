@@ -4,7 +4,8 @@
 
 Random objects (tipdrake.synthetic.random_object) pushed at the real rig's eta 0.45-0.72
 with a real rig's tag tracker (RealRigTag: latency 85-130 ms not logged, 0.02-0.03 deg, 25
-of 30 frames) and base (RealRigSupport: lift-off up to 2-2.5 deg), in two sets:
+of 30 frames, its camera 3-11 deg off the pivot axis), base (RealRigSupport: lift-off up to
+2-2.5 deg) and arm (RealRigArm: yielding 0-1.7 mm/N), in two sets:
 - measurement effects only: the priors (com_xy, pivot) exact;
 - priors off as well: com_xy drawn off by 2 mm and the pivot by 3 mm per axis (1 SD),
   declared in the sidecar as com_xy_sd and pivot_sd.
@@ -21,6 +22,7 @@ import numpy as np
 
 from tipdrake.estimation.estimate import estimate
 from tipdrake.synthetic import (
+    RealRigArm,
     RealRigSupport,
     SyntheticConfig,
     make_trial,
@@ -37,7 +39,7 @@ def run_set(n: int, seed: int, priors_off: bool) -> dict:
     for i in range(n):
         obj = random_object(rng)
         base = SyntheticConfig(eta=float(rng.uniform(0.45, 0.72)))
-        config = real_rig_config(rng, base=base, support=RealRigSupport())
+        config = real_rig_config(rng, base=base, support=RealRigSupport(), arm=RealRigArm())
         trial = make_trial(obj, config, seed=seed + i)
         d_true = trial.meta.geometry().d
         if priors_off:

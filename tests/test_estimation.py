@@ -1,6 +1,7 @@
 """The offline estimator on synthetic trials with the DESIGN.md noise model."""
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -98,24 +99,20 @@ def test_nothing_assumes_world_axes():
 
 
 def test_lighter_objects_get_wider_intervals_not_wrong_answers():
+    """Over ten seeds each, the 95 % intervals of a light and a heavy box cover the truth
+    (at least 8 of 10: a single seed misses 1 in 20 by design), and the light box's are
+    more than twice as wide."""
     widths = {}
     for mass in (0.15, 3.0):
-        obj = (
-            copy.replace(BOX, mass=mass)
-            if hasattr(copy, "replace")
-            else SyntheticObject(
-                mass=mass,
-                z_c=BOX.z_c,
-                d=BOX.d,
-                face_offset=BOX.face_offset,
-                push_height=BOX.push_height,
-                mu_finger=BOX.mu_finger,
-            )
-        )
-        e = estimate(make_trial(obj, SyntheticConfig(eta=0.3), seed=5))
-        lo, hi = e.combined.mass_ci95
-        assert lo <= mass <= hi
-        widths[mass] = (hi - lo) / mass
+        obj = dataclasses.replace(BOX, mass=mass)
+        covered, width = 0, []
+        for seed in range(10):
+            e = estimate(make_trial(obj, SyntheticConfig(eta=0.3), seed=seed))
+            lo, hi = e.combined.mass_ci95
+            covered += lo <= mass <= hi
+            width.append((hi - lo) / mass)
+        assert covered >= 8, (mass, covered)
+        widths[mass] = float(np.median(width))
     assert widths[0.15] > 2 * widths[3.0]
 
 

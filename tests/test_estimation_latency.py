@@ -9,6 +9,7 @@ import pytest
 from tipdrake.estimation.estimate import estimate
 from tipdrake.estimation.latency import calibrate_latency
 from tipdrake.synthetic import (
+    RealRigArm,
     RealRigTag,
     SyntheticConfig,
     SyntheticObject,
@@ -93,3 +94,55 @@ def test_real_rig_config_draws_the_measured_ranges():
     assert all(not c.log_tilt_age for c in configs)
     assert configs[0].tilt.drop_prob == pytest.approx(1 - 25 / 30)
     assert dataclasses.replace(configs[0], eta=0.3).tilt == configs[0].tilt
+
+
+def test_real_rig_config_draws_a_camera_off_the_pivot_axis_and_a_yielding_arm():
+    rng = np.random.default_rng(1)
+    configs = [real_rig_config(rng, arm=RealRigArm()) for _ in range(50)]
+    angles = np.rad2deg([c.tag_axis_misalignment for c in configs])
+    yields = [c.arm_compliance for c in configs]
+    assert 3.0 <= angles.min() and angles.max() <= 11.0 and np.ptp(angles) > 5.0
+    assert 0.0 <= min(yields) and max(yields) <= 1.7e-3 and np.ptp(yields) > 1e-3
+    assert SyntheticConfig().tag_axis_misalignment == 0.0
+    assert SyntheticConfig().arm_compliance == 0.0
+
+
+def test_a_tracker_off_the_pivot_axis_neither_lengthens_the_latency_nor_scales_the_fit():
+    """An 11 deg misalignment reads the tilt 1.8 % low. Without the scale in the fits it
+    passed for a longer latency and set the kinematic tilt's constants, which moved z_c by
+    about as much; fitted, the scale comes out as cos(11 deg)."""
+    for obj in OBJECTS[:3]:
+        rng = np.random.default_rng(4)
+        tag = RealRigTag(latency_s=(0.1, 0.1), axis_misalignment_deg=(11.0, 11.0))
+        skewed = estimate(make_trial(obj, real_rig_config(rng, tag, SyntheticConfig()), seed=4))
+        rng = np.random.default_rng(4)
+        tag = RealRigTag(latency_s=(0.1, 0.1), axis_misalignment_deg=(0.0, 0.0))
+        square = estimate(make_trial(obj, real_rig_config(rng, tag, SyntheticConfig()), seed=4))
+        assert skewed.ok and skewed.series["tilt_source"] == "kinematic", skewed.notes
+        assert abs(skewed.tilt_latency_s - 0.1) < 0.010, obj.name
+        assert skewed.tilt_scale == pytest.approx(np.cos(np.deg2rad(11.0)), abs=0.006)
+        assert square.tilt_scale == pytest.approx(1.0, abs=0.006)
+        for name in ("mass", "z_c"):
+            a, b = getattr(skewed.combined, name), getattr(square.combined, name)
+            assert a == pytest.approx(b, rel=4e-3), (obj.name, name)
+
+
+def test_an_arm_that_yields_stays_inside_the_interval():
+    """The loading ramp measures the face's and the arm's compliance together; the share
+    that may be the arm's (the logged fingertip leads the ball, and the lever with it) is in
+    the interval. At the most yielding arm measured (1.7 mm/N), over 20 random objects:
+    the mass's intervals cover it (they did not without that source); z_c's cover about
+    three in four there, short of the 90 % the real-rig draws reach over 0-1.7 mm/N, and
+    this guards that level only."""
+    covered = np.zeros(2, int)
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        obj = random_object(rng)
+        base = SyntheticConfig(eta=0.5, arm_compliance=1.7e-3)
+        e = estimate(make_trial(obj, real_rig_config(rng, base=base), seed=seed))
+        assert e.ok, e.reason
+        c = e.combined
+        covered += [
+            lo <= e.truth[k] <= hi for k, (lo, hi) in (("mass", c.mass_ci95), ("z_c", c.z_c_ci95))
+        ]
+    assert covered[0] >= 19 and covered[1] >= 14, covered

@@ -81,6 +81,14 @@ class SyntheticConfig:
     pivot_drift: tuple[float, float] = (0.0, 0.0)
     pivot_drift_tilt: float = math.radians(4.5)
     yaw_per_tilt: float = 0.0
+    # A tracker that projects the tag's rotation on its camera's axis, this far (rad) from
+    # the pivot axis: the tilt column reads theta cos(angle). The quaternions are the tag's
+    # whole orientation and are not affected.
+    tag_axis_misalignment: float = 0.0
+    # The arm yields under the push: the logged fingertip (forward kinematics of the
+    # encoders) leads the real ball along the push by this much per newton of the contact
+    # force's push component (m/N). 0: the log is where the ball is.
+    arm_compliance: float = 0.0
     gravity: float = STANDARD_GRAVITY
 
 
@@ -103,6 +111,19 @@ class RealRigTag:
     rate_hz: float = 30.0
     delivered_hz: float = 25.0  # frames per second that reach the log
     zero_offset_deg: float = 0.1
+    # The camera axis is 3-11 deg off the pivot axis on the rigid objects; a tracker that
+    # projects on it reads the tilt up to 2 % low (SyntheticConfig.tag_axis_misalignment).
+    axis_misalignment_deg: tuple[float, float] = (3.0, 11.0)
+
+
+@dataclass
+class RealRigArm:
+    """A real rig's arm under load: the contact compliance fitted on the recordings was
+    -1.7...+0.5 mm/N, where the negative side is an arm that yields, so the logged fingertip
+    leads the ball (SyntheticConfig.arm_compliance, here its positive side: 0-1.7 mm/N). The
+    face's own compliance is the object's k_contact. Ranges as in RealRigTag."""
+
+    compliance: tuple[float, float] = (0.0, 1.7e-3)  # m/N
 
 
 @dataclass
@@ -122,11 +143,14 @@ def real_rig_config(
     tag: RealRigTag | None = None,
     base: SyntheticConfig | None = None,
     support: RealRigSupport | None = None,
+    arm: RealRigArm | None = None,
 ) -> SyntheticConfig:
     """`base` (default SyntheticConfig()) with one draw of a real rig's tag tracker and, if
-    given, of its support's lift-off."""
+    given, of its support's lift-off and its arm's compliance."""
     tag = tag or RealRigTag()
     base = base or SyntheticConfig()
+    if arm is not None:
+        base = replace(base, arm_compliance=float(rng.uniform(*arm.compliance)))
     if support is not None:
         base = replace(
             base,
@@ -141,7 +165,10 @@ def real_rig_config(
         drop_prob=1.0 - tag.delivered_hz / tag.rate_hz,
         flip_prob=base.tilt.flip_prob,
     )
-    return replace(base, tilt=tilt, log_tilt_age=tag.log_latency)
+    misalignment = math.radians(float(rng.uniform(*tag.axis_misalignment_deg)))
+    return replace(
+        base, tilt=tilt, log_tilt_age=tag.log_latency, tag_axis_misalignment=misalignment
+    )
 
 
 def _inset(theta: float, inset: float, lift_off_tilt: float) -> float:
@@ -296,13 +323,16 @@ def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: i
     F_O = np.array(forces_O)
     theta_true = np.array(thetas)
     R_WO = geometry.R_WO
-    p_O = np.column_stack([x_O, np.zeros_like(x_O), np.full_like(x_O, h)])
+    # The arm's yield: the log leads the ball by arm_compliance x the push force.
+    x_log = x_O + cfg.arm_compliance * np.maximum(F_O[:, 0], 0.0)
+    p_O = np.column_stack([x_log, np.zeros_like(x_O), np.full_like(x_O, h)])
     p_W = pivot + p_O @ R_WO.T
     F_W = np.column_stack([F_O[:, 0], np.zeros(len(F_O)), F_O[:, 1]]) @ R_WO.T
     noise = WrenchNoise(cfg.wrench, rng)
     force_meas = F_W + noise.sample(t_arr)[:, 3:]
 
     theta_log, visible, frame_id, age = _tag_samples(t_arr, theta_true, cfg.tilt, rng)
+    theta_axis = theta_log * math.cos(cfg.tag_axis_misalignment)
     quat = None
     if cfg.log_quaternion:
         quat = _tag_quaternions(theta_log, frame_id, axis_W, cfg.tilt, rng, cfg.yaw_per_tilt)
@@ -310,7 +340,7 @@ def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: i
         t=t_arr,
         force=force_meas,
         p=p_W,
-        theta=np.where(visible, theta_log, np.nan),
+        theta=np.where(visible, theta_axis, np.nan),
         meta=meta,
         tag_visible=visible if not visible.all() else None,
         quat=quat,

@@ -27,7 +27,7 @@ from tipdrake.estimation.latency import MAX_LATENCY_S, LatencyEstimate, calibrat
 from tipdrake.estimation.lift_off import lift_off_tilt
 from tipdrake.estimation.pivot_check import EstimateWarning, PivotFit, fit_pivot
 from tipdrake.estimation.segmentation import Segmentation, segment, white_noise_sd
-from tipdrake.estimation.tilt import ContactPrior, refine_tilt, tag_frames
+from tipdrake.estimation.tilt import ContactPrior, TiltEstimate, refine_tilt, tag_frames
 from tipdrake.mechanics import cross, face_tangent, pivot_torque, theta_star
 from tipdrake.trial import Trial
 from tipdrake.vision.quaternion import average
@@ -73,6 +73,9 @@ class Estimate:
     # s, the tag's latency: the logged tilt_age's median at its frames, or the calibrated
     # one when the log has no tilt_age (NaN: neither).
     tilt_latency_s: float = float("nan")
+    # The tag's tilt per radian of the contact kinematics' (tilt.py): below 1 by cos(angle)
+    # for a tracker that projects on a camera axis off the pivot axis (NaN: not fitted).
+    tilt_scale: float = float("nan")
     # Without com_xy, one push fixes only m d and m z_c (and theta*): the fits' mass and z_c
     # are then those moments over the stand-in d (trial.UNKNOWN_D), and the output gives the
     # moments with their intervals, mass and z_c as null.
@@ -158,6 +161,8 @@ class Estimate:
         )
         if np.isfinite(self.tilt_latency_s):
             out["tilt_latency_s"] = float(self.tilt_latency_s)
+        if np.isfinite(self.tilt_scale):
+            out["tilt_scale"] = float(self.tilt_scale)
         if np.isfinite(self.lift_off_tilt):
             out["lift_off_tilt"] = float(self.lift_off_tilt)
         if self.pivot_fit is not None:
@@ -285,6 +290,8 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     )
     if tilt.note:
         out.notes.append(tilt.note)
+    if np.isfinite(tilt.compliance):
+        out.tilt_scale = float(tilt.scale)
     theta = tilt.theta
     f_t = np.einsum("ij,ij->i", force, face_tangent(geometry, theta))
     out.pivot_fit = _fit_pivot(
@@ -328,10 +335,10 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
             0.0,
         )
     )
-    if tilt.source == "kinematic" and np.isfinite(tilt.standoff_se):
-        rho = np.hypot(p_O[:, 0], p_O[:, 2])
-        u = np.clip(tilt.standoff, -0.999 * rho, 0.999 * rho)
-        systematic.append((slope / np.sqrt(rho**2 - u**2), tilt.standoff_se, 0.0))
+    if tilt.source == "kinematic" and tilt.constants_cov is not None:
+        systematic += _kinematic_sources(tilt, p_O, normal, slope)
+    if np.isfinite(tilt.compliance) and tilt.compliance > 0:
+        systematic.append(_arm_yield_source(geometry, force, normal, tilt.compliance))
     # I theta'': the tilt's second derivative, from the kinematic tilt (smooth: encoders);
     # a tag tilt's second derivative is noise, so without it the term is left out.
     theta_ddot = None
@@ -482,6 +489,36 @@ def _standoff_at_touch(
     return ContactPrior(
         -float(x0), float(np.hypot(se_line, 0.2 * length)), compliance, 0.3 * compliance
     )
+
+
+def _kinematic_sources(tilt: TiltEstimate, p_O: np.ndarray, normal: np.ndarray, slope):
+    """The kinematic tilt's constants (standoff c, compliance k) as error sources, along
+    the principal axes of their joint covariance: the tag cannot tell a compliance from a
+    tilt scale (the force falls as the tilt grows), so the two move together, and treating
+    them as independent would count their shared part twice."""
+    rho = np.hypot(p_O[:, 0], p_O[:, 2])
+    u = np.clip(tilt.standoff - tilt.compliance * normal, -0.999 * rho, 0.999 * rho)
+    per_c = 1.0 / np.sqrt(rho**2 - u**2)  # d theta / d c
+    per = np.column_stack([per_c, -normal * per_c])  # and d theta / d k
+    variances, axes = np.linalg.eigh(tilt.constants_cov)
+    return [
+        (slope * (per @ axis), float(np.sqrt(var)), 0.0)
+        for var, axis in zip(variances, axes.T, strict=True)
+        if var > 0
+    ]
+
+
+# The share of the contact's compliance that may be the arm's, 1 SD. The loading ramp
+# measures the whole compliance, face and arm in series, and cannot split it; where the arm
+# yields, the logged fingertip leads the ball by its share of compliance x force, and the
+# torque's lever moves with it.
+ARM_SHARE_SD = 0.5
+
+
+def _arm_yield_source(geometry, force: np.ndarray, normal: np.ndarray, compliance: float):
+    """The contact point along the push uncertain by ARM_SHARE_SD x compliance x force."""
+    per_push = np.cross(force, geometry.axis) @ geometry.push_direction  # d tau / d q
+    return (per_push * compliance * normal, ARM_SHARE_SD, 0.0)
 
 
 def _model_slope(theta: np.ndarray, tau: np.ndarray, seg: Segmentation) -> np.ndarray:

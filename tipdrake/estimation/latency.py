@@ -7,8 +7,8 @@ function of where the fingertip is (tipdrake.estimation.tilt). So the latency is
 shift that best aligns the tag frames with the kinematic tilt. The push (tilt rising) and
 the retract (tilt falling) shift opposite ways under a wrong latency, which tells a latency
 apart from a constant offset of the tag; the kinematics' two constants (the standoff c and
-the compliance k) and the tag's residual zero are fitted along with it, linearised about
-their priors, so that they cannot be mistaken for it either.
+the compliance k), the tag's residual zero and its scale are fitted along with it,
+linearised about their priors, so that they cannot be mistaken for it either.
 
 The search is a coarse grid over [0, max_latency_s], a fine one around its best, and a
 parabola through the fine grid's best three points: each point is one interpolation and a
@@ -24,6 +24,7 @@ import numpy as np
 MAX_LATENCY_S = 0.25  # s: a longer latency than any camera pipeline on a real rig shows
 COARSE_STEP_S = 0.01  # s, the first pass over [0, MAX_LATENCY_S]
 FINE_STEP_S = 0.002  # s, the second, around the first's best
+SCALE_CHI2 = 3.84  # chi-square, 1 degree of freedom, p = 0.05
 
 
 @dataclass(frozen=True)
@@ -75,11 +76,35 @@ def calibrate_latency(
     if len(tf) < 20 or not (np.any(rising > 0) and np.any(rising < 0)):
         return None
     curves = np.stack([theta_kin, d_standoff, d_compliance])
+    fixed = _search(tf, y, t_grid, curves, max_latency_s, scaled=False)
+    scaled = _search(tf, y, t_grid, curves, max_latency_s, scaled=True)
+    # The scale costs the latency precision where the tag has none to correct: it is kept
+    # when it explains what chance would not (a chi-square of one degree of freedom at
+    # p = 0.05; rss is in units of the residual variance there).
+    (lag, se, rss, _), (lag_s, se_s, rss_s, dof_s) = fixed, scaled
+    if rss - rss_s > SCALE_CHI2 * rss_s / max(dof_s, 1):
+        lag, se = lag_s, se_s
+    return LatencyEstimate(float(lag), se, int(len(tf)))
+
+
+def _search(
+    tf: np.ndarray,
+    y: np.ndarray,
+    t_grid: np.ndarray,
+    curves: np.ndarray,
+    max_latency_s: float,
+    scaled: bool,
+) -> tuple[float, float, float, int]:
+    """(latency, its SE, rss, dof) of a coarse grid, a fine one and a parabola."""
+
+    def misfit(lag: float) -> tuple[float, int]:
+        return _misfit(tf - lag, y, t_grid, curves, scaled)
+
     coarse = np.arange(0.0, max_latency_s + 0.5 * COARSE_STEP_S, COARSE_STEP_S)
-    best = coarse[int(np.argmin([_misfit(tf - lag, y, t_grid, curves)[0] for lag in coarse]))]
+    best = coarse[int(np.argmin([misfit(lag)[0] for lag in coarse]))]
     lags = best + FINE_STEP_S * np.arange(-5, 6)
     lags = lags[(lags >= 0.0) & (lags <= max_latency_s)]
-    rss = np.array([_misfit(tf - lag, y, t_grid, curves)[0] for lag in lags])
+    rss = np.array([misfit(lag)[0] for lag in lags])
     i = int(np.argmin(rss))
     lag, curvature = lags[i], np.nan
     if 0 < i < len(lags) - 1:
@@ -87,27 +112,31 @@ def calibrate_latency(
         curvature = (r0 - 2.0 * r1 + r2) / FINE_STEP_S**2
         if curvature > 0:
             lag = lags[i] + 0.5 * FINE_STEP_S * (r0 - r2) / (r0 - 2.0 * r1 + r2)
-    rss_best, dof = _misfit(tf - lag, y, t_grid, curves)
+    rss_best, dof = misfit(lag)
     # rss(L) ~ rss_min + s^2 (L - L0)^2 / se^2, with s^2 the residual variance.
     s2 = rss_best / max(dof, 1)
     se = float(np.sqrt(2.0 * s2 / curvature)) if curvature > 0 else float("inf")
-    return LatencyEstimate(float(lag), se, int(len(tf)))
+    return float(lag), se, rss_best, dof
 
 
 def _misfit(
-    t_capture: np.ndarray, y: np.ndarray, t_grid: np.ndarray, curves: np.ndarray
+    t_capture: np.ndarray, y: np.ndarray, t_grid: np.ndarray, curves: np.ndarray, scaled: bool
 ) -> tuple[float, int]:
     """Residual sum of squares of the tag against the kinematic tilt at the capture times,
-    with the standoff, compliance and zero corrections fitted by linear least squares.
+    with the standoff, compliance and zero corrections (and with `scaled`, the tag's scale)
+    fitted by linear least squares. A tag that reads the tilt a few per cent low, as through
+    a camera off the pivot axis, would otherwise pass for a longer latency: it too puts the
+    tag below the kinematics while the tilt rises.
     curves: (3, G) kinematic tilt and its standoff and compliance derivatives on the grid,
     interpolated together (one search for the three) and solved by normal equations."""
     j = np.clip(np.searchsorted(t_grid, t_capture), 1, len(t_grid) - 1)
     t0, t1 = t_grid[j - 1], t_grid[j]
     w = (t_capture - t0) / (t1 - t0)
     kin, d_standoff, d_compliance = curves[:, j - 1] * (1.0 - w) + curves[:, j] * w
-    A = np.column_stack([d_standoff, d_compliance, np.ones_like(kin)])
+    columns = [d_standoff, d_compliance, np.ones_like(kin)] + ([kin] if scaled else [])
+    A = np.column_stack(columns)
     r = y - kin
-    AtA = A.T @ A + 1e-12 * np.eye(3)
+    AtA = A.T @ A + 1e-12 * np.eye(len(columns))
     coef = np.linalg.solve(AtA, A.T @ r)
     resid = r - A @ coef
-    return float(resid @ resid), len(r) - 4
+    return float(resid @ resid), len(r) - len(columns) - 1

@@ -20,6 +20,15 @@ from scipy.ndimage import uniform_filter1d
 
 from tipdrake.estimation.segmentation import white_noise_sd
 
+# The tag tilt's scale against the kinematics, 1 SD: a tracker that projects the tag's
+# rotation on its camera's axis reads cos(angle) of the tilt, and a real rig's camera sits
+# 3-11 deg off the pivot axis. The scale is fitted, so a tag reading low does not shrink
+# the kinematic tilt with it.
+TAG_SCALE_SD = 0.03
+# A scale further from 1 is not a camera's misalignment (cos 18 deg) but a tag that sees
+# less rotation than the kinematics imply: the object slides, or the face is not planar.
+MAX_TAG_SCALE_ERROR = 0.05
+
 
 @dataclass
 class TiltEstimate:
@@ -33,6 +42,9 @@ class TiltEstimate:
     residual_lowfreq: float = float("nan")  # rad, RMS of the smoothed tag - kinematic residual
     zero_se: float = float("nan")  # rad, standard error of the tag's rest zero
     note: str = ""
+    scale: float = 1.0  # the tag's tilt per radian of the kinematic tilt
+    # (2, 2) covariance of (standoff, compliance) from the kinematic fit, or None
+    constants_cov: np.ndarray | None = None
 
 
 @dataclass
@@ -102,27 +114,28 @@ def refine_tilt(
     # Priors as extra least-squares rows, in units of the tag's noise.
     if prior is None:
         prior = ContactPrior(float(np.median(rho * np.sin(y - base))), np.inf, 0.0, np.inf)
-    prior_mu = np.array([prior.standoff, prior.compliance, 0.0])
-    prior_se = np.array([prior.standoff_se, prior.compliance_se, zero_se])
+    prior_mu = np.array([prior.standoff, prior.compliance, 0.0, 1.0])
+    prior_se = np.array([prior.standoff_se, prior.compliance_se, zero_se, TAG_SCALE_SD])
     prior_w = np.where(np.isfinite(prior_se), white / prior_se, 0.0)
-    # Gauss-Newton on three parameters, vectorised: a handful of iterations converge and
+    # Gauss-Newton on four parameters, vectorised: a handful of iterations converge and
     # cost microseconds, where scipy.optimize's per-call overhead would dominate the budget.
-    params = prior_mu.copy()  # c, k, d0
+    params = prior_mu.copy()  # c, k, d0, scale
     for _ in range(10):
-        c, k, d0 = params
+        c, k, d0, scale = params
         u = np.clip(c - k * n, -0.999 * rho, 0.999 * rho)
         g = 1.0 / np.sqrt(rho**2 - u**2)
-        J = np.column_stack([g, -g * n, np.ones_like(g)])
-        r = y - (base + np.arcsin(u / rho) + d0)
+        kin = base + np.arcsin(u / rho)
+        J = np.column_stack([scale * g, -scale * g * n, np.ones_like(g), kin])
+        r = y - (scale * kin + d0)
         JtJ = J.T @ J + np.diag(prior_w**2)
-        step = np.linalg.solve(JtJ + 1e-12 * np.eye(3), J.T @ r + prior_w**2 * (prior_mu - params))
+        step = np.linalg.solve(JtJ + 1e-12 * np.eye(4), J.T @ r + prior_w**2 * (prior_mu - params))
         params = params + step
         if abs(step[0]) < 1e-10:
             break
-    c, k, d0 = params
+    c, k, d0, scale = params
     u = np.clip(c - k * n, -0.999 * rho, 0.999 * rho)
-    resid = y - (base + np.arcsin(u / rho) + d0)
-    s2 = max(float(resid @ resid) / max(1, len(resid) - 3), white**2)
+    resid = y - (scale * (base + np.arcsin(u / rho)) + d0)
+    s2 = max(float(resid @ resid) / max(1, len(resid) - 4), white**2)
     cov = np.linalg.inv(J.T @ J + np.diag(prior_w**2)) * s2
     c_se = float(np.sqrt(cov[0, 0]))
     # Low-frequency residual: what averaging over ~0.5 s of frames leaves.
@@ -130,7 +143,19 @@ def refine_tilt(
     m = int(np.clip(round(0.5 * rate), 1, len(resid)))
     low_rms = float(np.sqrt(np.mean(uniform_filter1d(resid, m, mode="nearest") ** 2)))
     tolerance = max(np.deg2rad(0.15), 0.03 * float(np.ptp(y)), 3.0 * white / np.sqrt(m))
+    note = ""
     if low_rms > tolerance:
+        note = (
+            f"tag and contact kinematics disagree by {np.rad2deg(low_rms):.2f} deg "
+            "(curved face, slip or yaw): using the smoothed tag tilt"
+        )
+    elif abs(scale - 1.0) > MAX_TAG_SCALE_ERROR:
+        note = (
+            f"the tag reads {100 * scale:.0f} % of the contact kinematics' tilt (slip, or a "
+            f"tracker off the pivot axis; {100 * MAX_TAG_SCALE_ERROR:.0f} % is the most a "
+            "camera's misalignment explains): using the smoothed tag tilt"
+        )
+    if note:
         return TiltEstimate(
             fallback,
             "tag",
@@ -141,11 +166,23 @@ def refine_tilt(
             c_se,
             low_rms,
             zero_se,
-            note=f"tag and contact kinematics disagree by {np.rad2deg(low_rms):.2f} deg "
-            "(curved face, slip or yaw): using the smoothed tag tilt",
+            note=note,
+            scale=scale,
         )
     rho_g = np.hypot(x_grid, z_grid)
     u_g = np.clip(c - k * n_grid, -0.999 * rho_g, 0.999 * rho_g)
     theta_kin = np.arctan2(x_grid, z_grid) + np.arcsin(u_g / rho_g)
     theta_kin = np.where(n_grid > 0, np.maximum(theta_kin, 0.0), 0.0)
-    return TiltEstimate(theta_kin, "kinematic", offset + d0, noise, c, k, c_se, low_rms, zero_se)
+    return TiltEstimate(
+        theta_kin,
+        "kinematic",
+        offset + d0,
+        noise,
+        c,
+        k,
+        c_se,
+        low_rms,
+        zero_se,
+        scale=scale,
+        constants_cov=cov[:2, :2],
+    )
