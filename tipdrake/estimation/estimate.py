@@ -290,8 +290,7 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     )
     if tilt.note:
         out.notes.append(tilt.note)
-    if np.isfinite(tilt.compliance):
-        out.tilt_scale = float(tilt.scale)
+    out.tilt_scale = tilt.scale
     theta = tilt.theta
     f_t = np.einsum("ij,ij->i", force, face_tangent(geometry, theta))
     out.pivot_fit = _fit_pivot(

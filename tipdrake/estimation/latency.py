@@ -76,32 +76,38 @@ def calibrate_latency(
     if len(tf) < 20 or not (np.any(rising > 0) and np.any(rising < 0)):
         return None
     curves = np.stack([theta_kin, d_standoff, d_compliance])
-    fixed = _search(tf, y, t_grid, curves, max_latency_s, scaled=False)
-    scaled = _search(tf, y, t_grid, curves, max_latency_s, scaled=True)
+    # One coarse pass serves both models (one interpolation per lag, two solves); each then
+    # gets its own fine search around its best.
+    coarse = np.arange(0.0, max_latency_s + 0.5 * COARSE_STEP_S, COARSE_STEP_S)
+    table = np.array([_misfit(tf - lag, y, t_grid, curves)[:2] for lag in coarse])
+    (lag, se, rss, _), (lag_s, se_s, rss_s, dof_s) = (
+        _refine(tf, y, t_grid, curves, coarse[int(np.argmin(table[:, k]))], max_latency_s, k)
+        for k in (0, 1)
+    )
     # The scale costs the latency precision where the tag has none to correct: it is kept
     # when it explains what chance would not (a chi-square of one degree of freedom at
     # p = 0.05; rss is in units of the residual variance there).
-    (lag, se, rss, _), (lag_s, se_s, rss_s, dof_s) = fixed, scaled
     if rss - rss_s > SCALE_CHI2 * rss_s / max(dof_s, 1):
         lag, se = lag_s, se_s
     return LatencyEstimate(float(lag), se, int(len(tf)))
 
 
-def _search(
+def _refine(
     tf: np.ndarray,
     y: np.ndarray,
     t_grid: np.ndarray,
     curves: np.ndarray,
+    best: float,
     max_latency_s: float,
-    scaled: bool,
+    model: int,
 ) -> tuple[float, float, float, int]:
-    """(latency, its SE, rss, dof) of a coarse grid, a fine one and a parabola."""
+    """(latency, its SE, rss, dof) of a fine grid around `best` and a parabola through its
+    best three points, for `model` 0 (without the tag's scale) or 1 (with it)."""
 
     def misfit(lag: float) -> tuple[float, int]:
-        return _misfit(tf - lag, y, t_grid, curves, scaled)
+        rss = _misfit(tf - lag, y, t_grid, curves)
+        return rss[model], rss[2] - model
 
-    coarse = np.arange(0.0, max_latency_s + 0.5 * COARSE_STEP_S, COARSE_STEP_S)
-    best = coarse[int(np.argmin([misfit(lag)[0] for lag in coarse]))]
     lags = best + FINE_STEP_S * np.arange(-5, 6)
     lags = lags[(lags >= 0.0) & (lags <= max_latency_s)]
     rss = np.array([misfit(lag)[0] for lag in lags])
@@ -120,23 +126,27 @@ def _search(
 
 
 def _misfit(
-    t_capture: np.ndarray, y: np.ndarray, t_grid: np.ndarray, curves: np.ndarray, scaled: bool
-) -> tuple[float, int]:
-    """Residual sum of squares of the tag against the kinematic tilt at the capture times,
-    with the standoff, compliance and zero corrections (and with `scaled`, the tag's scale)
-    fitted by linear least squares. A tag that reads the tilt a few per cent low, as through
-    a camera off the pivot axis, would otherwise pass for a longer latency: it too puts the
-    tag below the kinematics while the tilt rises.
+    t_capture: np.ndarray, y: np.ndarray, t_grid: np.ndarray, curves: np.ndarray
+) -> tuple[float, float, int]:
+    """Residual sums of squares of the tag against the kinematic tilt at the capture times,
+    with the standoff, compliance and zero corrections fitted by linear least squares:
+    (without, with the tag's scale fitted too, the degrees of freedom without it). A tag
+    that reads the tilt a few per cent low, as through a camera off the pivot axis, would
+    otherwise pass for a longer latency: it too puts the tag below the kinematics while the
+    tilt rises.
     curves: (3, G) kinematic tilt and its standoff and compliance derivatives on the grid,
     interpolated together (one search for the three) and solved by normal equations."""
     j = np.clip(np.searchsorted(t_grid, t_capture), 1, len(t_grid) - 1)
     t0, t1 = t_grid[j - 1], t_grid[j]
     w = (t_capture - t0) / (t1 - t0)
     kin, d_standoff, d_compliance = curves[:, j - 1] * (1.0 - w) + curves[:, j] * w
-    columns = [d_standoff, d_compliance, np.ones_like(kin)] + ([kin] if scaled else [])
-    A = np.column_stack(columns)
     r = y - kin
-    AtA = A.T @ A + 1e-12 * np.eye(len(columns))
-    coef = np.linalg.solve(AtA, A.T @ r)
-    resid = r - A @ coef
-    return float(resid @ resid), len(r) - len(columns) - 1
+    out = []
+    for A in (
+        np.column_stack([d_standoff, d_compliance, np.ones_like(kin)]),
+        np.column_stack([d_standoff, d_compliance, np.ones_like(kin), kin]),
+    ):
+        AtA = A.T @ A + 1e-12 * np.eye(A.shape[1])
+        resid = r - A @ np.linalg.solve(AtA, A.T @ r)
+        out.append(float(resid @ resid))
+    return out[0], out[1], len(r) - 4

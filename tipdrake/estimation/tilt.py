@@ -42,7 +42,7 @@ class TiltEstimate:
     residual_lowfreq: float = float("nan")  # rad, RMS of the smoothed tag - kinematic residual
     zero_se: float = float("nan")  # rad, standard error of the tag's rest zero
     note: str = ""
-    scale: float = 1.0  # the tag's tilt per radian of the kinematic tilt
+    scale: float = float("nan")  # the tag's tilt per radian of the kinematic tilt (fitted)
     # (2, 2) covariance of (standoff, compliance) from the kinematic fit, or None
     constants_cov: np.ndarray | None = None
 
