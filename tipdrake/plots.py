@@ -109,6 +109,8 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
         tilt_label += f", tag latency {1e3 * est.tilt_latency_s:.0f} ms"
     if np.isfinite(est.tilt_scale):
         tilt_label += f", tag scale {est.tilt_scale:.3f}"
+    if np.isfinite(est.arm_yield):
+        tilt_label += f", arm yield {1e3 * est.arm_yield:.2f} mm/N"
     ax2.plot(t, theta_deg, color="tab:orange", lw=1, label=tilt_label + ")")
     ax2.legend(fontsize=7, loc="lower right")
     ax2.set_ylabel("tilt θ (deg)", color="tab:orange")

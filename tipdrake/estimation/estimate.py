@@ -27,7 +27,14 @@ from tipdrake.estimation.latency import MAX_LATENCY_S, LatencyEstimate, calibrat
 from tipdrake.estimation.lift_off import lift_off_tilt
 from tipdrake.estimation.pivot_check import EstimateWarning, PivotFit, fit_pivot
 from tipdrake.estimation.segmentation import Segmentation, segment, white_noise_sd
-from tipdrake.estimation.tilt import ContactPrior, TiltEstimate, refine_tilt, tag_frames
+from tipdrake.estimation.tilt import (
+    ARM_SHARE,
+    ARM_YIELD_SD,
+    ContactPrior,
+    TiltEstimate,
+    refine_tilt,
+    tag_frames,
+)
 from tipdrake.mechanics import cross, face_tangent, pivot_torque, theta_star
 from tipdrake.trial import Trial
 from tipdrake.vision.quaternion import average
@@ -76,6 +83,9 @@ class Estimate:
     # The tag's tilt per radian of the contact kinematics' (tilt.py): below 1 by cos(angle)
     # for a tracker that projects on a camera axis off the pivot axis (NaN: not fitted).
     tilt_scale: float = float("nan")
+    # m/N, how far the logged fingertip leads the ball per newton along the push: the arm's
+    # share of the contact compliance, from the kinematic tilt fit (NaN: not fitted).
+    arm_yield: float = float("nan")
     # Without com_xy, one push fixes only m d and m z_c (and theta*): the fits' mass and z_c
     # are then those moments over the stand-in d (trial.UNKNOWN_D), and the output gives the
     # moments with their intervals, mass and z_c as null.
@@ -163,6 +173,8 @@ class Estimate:
             out["tilt_latency_s"] = float(self.tilt_latency_s)
         if np.isfinite(self.tilt_scale):
             out["tilt_scale"] = float(self.tilt_scale)
+        if np.isfinite(self.arm_yield):
+            out["arm_yield"] = float(self.arm_yield)
         if np.isfinite(self.lift_off_tilt):
             out["lift_off_tilt"] = float(self.lift_off_tilt)
         if self.pivot_fit is not None:
@@ -244,6 +256,7 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     p_O = geometry.to_pivot_frame(p)
     tau = pivot_torque(geometry, p, force)
     normal = np.where(_in(seg.contact, len(t)), mag, 0.0)
+    along_push = np.where(_in(seg.contact, len(t)), force @ geometry.push_direction, 0.0)
 
     # Tag frames: rest (out of contact, with margin) and tipping windows, by time.
     frames = tag_frames(trial.theta, trial.fresh)
@@ -261,7 +274,9 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         arrivals = trial.tilt_age[frames]
         out.tilt_latency_s = float(np.median(arrivals)) if len(arrivals) else float("nan")
     else:
-        latency = _calibrate_latency(t_fr, th_fr, at_rest(t_fr), seg, t, p_O, normal, prior)
+        latency = _calibrate_latency(
+            t_fr, th_fr, at_rest(t_fr), seg, t, p_O, normal, along_push, prior
+        )
         if latency is not None:
             t_fr = t_fr - latency.latency_s
             out.tilt_latency_s = latency.latency_s
@@ -286,10 +301,27 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     theta_fill = np.interp(trial.t, t_fr, th_fr) if len(frames) else np.zeros(len(trial))
     fallback = smooth(block_mean(theta_fill, block), rate, fl)
     tilt = refine_tilt(
-        t_fr, th_fr, rest, tip_fr, t, p_O[:, 0], p_O[:, 2], normal, fallback, prior, rest_count
+        t_fr,
+        th_fr,
+        rest,
+        tip_fr,
+        t,
+        p_O[:, 0],
+        p_O[:, 2],
+        normal,
+        fallback,
+        prior,
+        rest_count,
+        along_push,
     )
     if tilt.note:
         out.notes.append(tilt.note)
+    if tilt.source == "kinematic" and tilt.arm_yield != 0.0:
+        # The arm yields: the ball is behind the encoders' fingertip, and so is the lever.
+        out.arm_yield = tilt.arm_yield
+        p = p - np.outer(tilt.arm_yield * along_push, geometry.push_direction)
+        p_O = geometry.to_pivot_frame(p)
+        tau = pivot_torque(geometry, p, force)
     out.tilt_scale = tilt.scale
     theta = tilt.theta
     f_t = np.einsum("ij,ij->i", force, face_tangent(geometry, theta))
@@ -325,6 +357,7 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     if any(w.code == "rotation_centre_moves" for w in out.warnings):
         systematic += _pivot_sources(geometry, force, abs(out.pivot_fit.centre_shift))
     slope = _model_slope(theta, tau, seg)
+    systematic.append(_lift_off_source(theta, tau, seg, d, out.max_theta))
     systematic.append(
         (
             slope,
@@ -335,9 +368,11 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
         )
     )
     if tilt.source == "kinematic" and tilt.constants_cov is not None:
-        systematic += _kinematic_sources(tilt, p_O, normal, slope)
-    if np.isfinite(tilt.compliance) and tilt.compliance > 0:
-        systematic.append(_arm_yield_source(geometry, force, normal, tilt.compliance))
+        systematic += _kinematic_sources(tilt, geometry, p_O, force, normal, along_push, slope)
+    elif np.isfinite(tilt.compliance):
+        total = tilt.compliance + tilt.arm_yield
+        if total > 0:
+            systematic.append(_arm_yield_source(geometry, force, normal, total))
     # I theta'': the tilt's second derivative, from the kinematic tilt (smooth: encoders);
     # a tag tilt's second derivative is noise, so without it the term is left out.
     theta_ddot = None
@@ -416,6 +451,7 @@ def _calibrate_latency(
     t: np.ndarray,
     p_O: np.ndarray,
     normal: np.ndarray,
+    along_push: np.ndarray,
     prior: ContactPrior | None,
 ) -> LatencyEstimate | None:
     """The tag latency from the frames logged while in contact (and up to MAX_LATENCY_S
@@ -424,8 +460,11 @@ def _calibrate_latency(
     offset = float(np.median(th_fr[rest])) if rest.any() else 0.0
     y = th_fr - offset
     span = (t_fr >= t[seg.contact[0]]) & (t_fr <= t[seg.contact[1] - 1] + MAX_LATENCY_S)
+    arm_sd = ARM_YIELD_SD
+    noise = white_noise_sd(th_fr) if len(th_fr) > 10 else float("nan")
     if prior is not None:
         standoff, compliance = prior.standoff, prior.compliance
+        arm_sd = ARM_SHARE[1] * compliance
     else:
         x = np.interp(t_fr[span], t, p_O[:, 0])
         z = np.interp(t_fr[span], t, p_O[:, 2])
@@ -435,7 +474,17 @@ def _calibrate_latency(
         rho, base = np.hypot(x[tipping], z[tipping]), np.arctan2(x[tipping], z[tipping])
         standoff, compliance = float(np.median(rho * np.sin(y[span][tipping] - base))), 0.0
     return calibrate_latency(
-        t_fr[span], y[span], t, p_O[:, 0], p_O[:, 2], normal, standoff, compliance
+        t_fr[span],
+        y[span],
+        t,
+        p_O[:, 0],
+        p_O[:, 2],
+        normal,
+        standoff,
+        compliance,
+        push_grid=along_push,
+        arm_prior=(ARM_SHARE[0] * compliance, arm_sd),
+        tag_noise=noise if np.isfinite(noise) and noise > 0 else float(np.deg2rad(0.2)),
     )
 
 
@@ -490,34 +539,60 @@ def _standoff_at_touch(
     )
 
 
-def _kinematic_sources(tilt: TiltEstimate, p_O: np.ndarray, normal: np.ndarray, slope):
-    """The kinematic tilt's constants (standoff c, compliance k) as error sources, along
-    the principal axes of their joint covariance: the tag cannot tell a compliance from a
-    tilt scale (the force falls as the tilt grows), so the two move together, and treating
-    them as independent would count their shared part twice."""
-    rho = np.hypot(p_O[:, 0], p_O[:, 2])
+def _kinematic_sources(tilt: TiltEstimate, geometry, p_O, force, normal, along_push, slope) -> list:
+    """The kinematic tilt's constants (standoff c, compliance k, arm yield a) as error
+    sources, along the principal axes of their joint covariance: the tag cannot tell a
+    compliance from a tilt scale (the force falls as the tilt grows), so they move
+    together, and treating them as independent would count their shared part twice. The
+    arm's yield moves the torque's lever as well as the tilt."""
+    x, z = p_O[:, 0], p_O[:, 2]
+    rho = np.hypot(x, z)
     u = np.clip(tilt.standoff - tilt.compliance * normal, -0.999 * rho, 0.999 * rho)
-    per_c = 1.0 / np.sqrt(rho**2 - u**2)  # d theta / d c
-    per = np.column_stack([per_c, -normal * per_c])  # and d theta / d k
+    root = np.sqrt(rho**2 - u**2)
+    per_c = 1.0 / root  # d theta / d c
+    per_a = -along_push * (z - u * x / root) / rho**2  # d theta / d a
+    lever = np.cross(force, geometry.axis) @ geometry.push_direction  # d tau / d q
+    per = np.column_stack(
+        [slope * per_c, -slope * normal * per_c, slope * per_a - lever * along_push]
+    )
     variances, axes = np.linalg.eigh(tilt.constants_cov)
     return [
-        (slope * (per @ axis), float(np.sqrt(var)), 0.0)
+        (per @ axis, float(np.sqrt(var)), 0.0)
         for var, axis in zip(variances, axes.T, strict=True)
         if var > 0
     ]
 
 
-# The share of the contact's compliance that may be the arm's, 1 SD. The loading ramp
-# measures the whole compliance, face and arm in series, and cannot split it; where the arm
-# yields, the logged fingertip leads the ball by its share of compliance x force, and the
-# torque's lever moves with it.
-ARM_SHARE_SD = 0.5
-
-
 def _arm_yield_source(geometry, force: np.ndarray, normal: np.ndarray, compliance: float):
-    """The contact point along the push uncertain by ARM_SHARE_SD x compliance x force."""
+    """Where the tag tilt is used, the arm's share of the contact compliance is not fitted:
+    the contact point along the push is uncertain by ARM_SHARE's SD x compliance x force
+    (the loading ramp measures the face's and the arm's in series, and a yielding arm's
+    lever moves with the ball)."""
     per_push = np.cross(force, geometry.axis) @ geometry.push_direction  # d tau / d q
-    return (per_push * compliance * normal, ARM_SHARE_SD, 0.0)
+    return (per_push * compliance * normal, ARM_SHARE[1], 0.0)
+
+
+# A real base may bear inside its pivot edge until it has lifted clear, at up to
+# LIFT_OFF_CLEAR (real-rig.md: 2-2.5 deg on the soda bottle and the monitor), by an inset of
+# a few millimetres (1 SD: LIFT_OFF_INSET_SD). The fit starts where the data show lift-off
+# ending (lift_off.py), which they do when the upper half of the tilt range is clear of it;
+# a lift-off that lasts most of a short range bends no part of it, and nothing in the data
+# tells it from the rigid line.
+LIFT_OFF_CLEAR = float(np.deg2rad(2.5))
+LIFT_OFF_INSET_SD = 0.002
+
+
+def _lift_off_source(
+    theta: np.ndarray, tau: np.ndarray, seg: Segmentation, d: float, max_theta: float
+):
+    """A support inset that fades out by LIFT_OFF_CLEAR, as an error source: the reaction's
+    moment about the pivot, m g inset (1 - theta / LIFT_OFF_CLEAR), below the line. Its SD
+    falls from LIFT_OFF_INSET_SD for a range within LIFT_OFF_CLEAR to 0 for one twice as
+    long, whose upper half shows the rigid line that lift-off is detected against."""
+    mg = float(tau[seg.push[0]]) / d  # the torque at the onset is m g d
+    fade = np.clip(1.0 - theta / LIFT_OFF_CLEAR, 0.0, 1.0)
+    unresolved = float(np.clip(2.0 - max_theta / LIFT_OFF_CLEAR, 0.0, 1.0))
+    return (-mg * fade * np.cos(theta), LIFT_OFF_INSET_SD * unresolved, 0.0)
 
 
 def _model_slope(theta: np.ndarray, tau: np.ndarray, seg: Segmentation) -> np.ndarray:

@@ -6,25 +6,31 @@ The contact kinematics do not lag: while the ball stays on the face, the tilt is
 function of where the fingertip is (tipdrake.estimation.tilt). So the latency is the time
 shift that best aligns the tag frames with the kinematic tilt. The push (tilt rising) and
 the retract (tilt falling) shift opposite ways under a wrong latency, which tells a latency
-apart from a constant offset of the tag; the kinematics' two constants (the standoff c and
-the compliance k), the tag's residual zero and its scale are fitted along with it,
-linearised about their priors, so that they cannot be mistaken for it either.
+apart from a constant offset of the tag; the kinematics' constants (the standoff c, the
+compliance k and the arm's yield a), the tag's residual zero and its scale are fitted along
+with it, linearised about their priors, so that they cannot be mistaken for it either: an
+arm that yields puts the kinematics ahead of the ball by a share of the push force, which
+rises and falls with the tilt as a latency does.
 
 The search is a coarse grid over [0, max_latency_s], a fine one around its best, and a
 parabola through the fine grid's best three points: each point is one interpolation and a
-3x3 solve, where a nonlinear solver's per-call overhead would cost more than the search.
+small solve per model (with and without the arm's yield and the tag's scale), where a
+nonlinear solver's per-call overhead would cost more than the search.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from tipdrake.estimation.tilt import TAG_SCALE_SD
+
 MAX_LATENCY_S = 0.25  # s: a longer latency than any camera pipeline on a real rig shows
 COARSE_STEP_S = 0.01  # s, the first pass over [0, MAX_LATENCY_S]
 FINE_STEP_S = 0.002  # s, the second, around the first's best
-SCALE_CHI2 = 3.84  # chi-square, 1 degree of freedom, p = 0.05
+TERM_CHI2 = 3.84  # chi-square, 1 degree of freedom, p = 0.05
 
 
 @dataclass(frozen=True)
@@ -58,15 +64,29 @@ def calibrate_latency(
     standoff: float,
     compliance: float,
     max_latency_s: float = MAX_LATENCY_S,
+    push_grid: np.ndarray | None = None,
+    arm_prior: tuple[float, float] = (0.0, 1e-3),
+    tag_noise: float = float(np.deg2rad(0.2)),
 ) -> LatencyEstimate | None:
     """The latency that best aligns the tipping frames (times as logged, tilts zeroed at
     rest) with the kinematic tilt on the estimator's grid; None when the frames cannot
     tell (too few, or no change of tipping direction to separate a latency from an
-    offset)."""
+    offset). `push_grid`, the force along the push, lets the arm's yield a be fitted, with
+    `arm_prior` (mean, SD in m/N) on it, and the tag's scale has the kinematic fit's prior
+    (tilt.TAG_SCALE_SD), both weighed against `tag_noise` (rad, a frame's SD): free, the
+    yield, the scale and the latency trade against each other on a noisy tag, all three
+    moving the kinematics against the tag while the force is high."""
     if len(t_frames) < 20:
         return None
     theta_kin, d_standoff = kinematic_tilt(x_grid, z_grid, n_grid, standoff, compliance)
     d_compliance = -d_standoff * n_grid
+    curves = [theta_kin, d_standoff, d_compliance]
+    if push_grid is not None:
+        # d theta / d a: the ball is behind the logged fingertip by a x the push force.
+        rho = np.hypot(x_grid, z_grid)
+        u = np.clip(standoff - compliance * n_grid, -0.999 * rho, 0.999 * rho)
+        per_x = (z_grid - u * x_grid * d_standoff) / rho**2
+        curves.append(np.where(d_standoff > 0, -push_grid * per_x, 0.0))
     rate = np.gradient(theta_kin, t_grid)
     lo, hi = t_grid[0], t_grid[-1]
     # Only frames whose capture time stays inside the grid for every latency tried.
@@ -75,38 +95,50 @@ def calibrate_latency(
     rising = np.interp(tf, t_grid, rate)
     if len(tf) < 20 or not (np.any(rising > 0) and np.any(rising < 0)):
         return None
-    curves = np.stack([theta_kin, d_standoff, d_compliance])
-    # One coarse pass serves both models (one interpolation per lag, two solves); each then
-    # gets its own fine search around its best.
+    curves = np.stack(curves)
+    priors = {"arm": (arm_prior[0], (tag_noise / arm_prior[1]) ** 2)}
+    priors["scale"] = (0.0, (tag_noise / TAG_SCALE_SD) ** 2)
+    terms = [(), ("scale",)] + ([("arm",), ("arm", "scale")] if push_grid is not None else [])
+    models = [_model(t, priors) for t in terms]
+    # Every lag tried is evaluated once for all models (one interpolation, a solve per
+    # model): the coarse pass, then each model's fine search around its best, which
+    # mostly share their lags.
+    cache: dict[int, tuple[list[float], list[int]]] = {}
+
+    def evaluate(lag: float) -> tuple[list[float], list[int]]:
+        key = round(lag * 1e9)
+        if key not in cache:
+            cache[key] = _misfit(tf - lag, y, t_grid, curves, models)
+        return cache[key]
+
     coarse = np.arange(0.0, max_latency_s + 0.5 * COARSE_STEP_S, COARSE_STEP_S)
-    table = np.array([_misfit(tf - lag, y, t_grid, curves)[:2] for lag in coarse])
-    (lag, se, rss, _), (lag_s, se_s, rss_s, dof_s) = (
-        _refine(tf, y, t_grid, curves, coarse[int(np.argmin(table[:, k]))], max_latency_s, k)
-        for k in (0, 1)
-    )
-    # The scale costs the latency precision where the tag has none to correct: it is kept
-    # when it explains what chance would not (a chi-square of one degree of freedom at
-    # p = 0.05; rss is in units of the residual variance there).
-    if rss - rss_s > SCALE_CHI2 * rss_s / max(dof_s, 1):
-        lag, se = lag_s, se_s
+    table = np.array([evaluate(lag)[0] for lag in coarse])
+    fits = [
+        _refine(evaluate, coarse[int(np.argmin(table[:, k]))], k, max_latency_s)
+        for k in range(len(models))
+    ]
+    # A term costs the latency precision where the tag has nothing for it to correct: each
+    # is kept when it explains what chance would not (a chi-square of one degree of freedom
+    # at p = 0.05, in units of the fullest model's residual variance).
+    s2 = fits[-1][2] / max(fits[-1][3], 1)
+    cost = [fit[2] + TERM_CHI2 * s2 * m.terms for fit, m in zip(fits, models, strict=True)]
+    k = int(np.argmin(cost))
+    lag, se = fits[k][:2]
     return LatencyEstimate(float(lag), se, int(len(tf)))
 
 
 def _refine(
-    tf: np.ndarray,
-    y: np.ndarray,
-    t_grid: np.ndarray,
-    curves: np.ndarray,
+    evaluate: Callable[[float], tuple[list[float], list[int]]],
     best: float,
-    max_latency_s: float,
     model: int,
+    max_latency_s: float,
 ) -> tuple[float, float, float, int]:
     """(latency, its SE, rss, dof) of a fine grid around `best` and a parabola through its
-    best three points, for `model` 0 (without the tag's scale) or 1 (with it)."""
+    best three points, for the model at index `model` of what `evaluate` returns."""
 
     def misfit(lag: float) -> tuple[float, int]:
-        rss = _misfit(tf - lag, y, t_grid, curves)
-        return rss[model], rss[2] - model
+        rss, dof = evaluate(lag)
+        return rss[model], dof[model]
 
     lags = best + FINE_STEP_S * np.arange(-5, 6)
     lags = lags[(lags >= 0.0) & (lags <= max_latency_s)]
@@ -125,28 +157,57 @@ def _refine(
     return float(lag), se, rss_best, dof
 
 
+@dataclass(frozen=True)
+class _Model:
+    """A linear model of the tag's misfit: which columns of the design [standoff,
+    compliance, zero, scale, arm] it fits, and the ridges (mean, weight) on them."""
+
+    cols: np.ndarray
+    mean: np.ndarray
+    weight: np.ndarray
+    terms: int  # optional terms (scale, arm) it adds
+
+
+def _model(terms: tuple[str, ...], priors: dict[str, tuple[float, float]]) -> _Model:
+    column = {"scale": 3, "arm": 4}
+    cols = np.array([0, 1, 2] + [column[t] for t in terms])
+    mean = np.array([0.0, 0.0, 0.0] + [priors[t][0] for t in terms])
+    weight = np.array([0.0, 0.0, 0.0] + [priors[t][1] for t in terms])
+    return _Model(cols, mean, weight, len(terms))
+
+
 def _misfit(
-    t_capture: np.ndarray, y: np.ndarray, t_grid: np.ndarray, curves: np.ndarray
-) -> tuple[float, float, int]:
+    t_capture: np.ndarray,
+    y: np.ndarray,
+    t_grid: np.ndarray,
+    curves: np.ndarray,
+    models: list[_Model],
+) -> tuple[list[float], list[int]]:
     """Residual sums of squares of the tag against the kinematic tilt at the capture times,
-    with the standoff, compliance and zero corrections fitted by linear least squares:
-    (without, with the tag's scale fitted too, the degrees of freedom without it). A tag
-    that reads the tilt a few per cent low, as through a camera off the pivot axis, would
-    otherwise pass for a longer latency: it too puts the tag below the kinematics while the
-    tilt rises.
-    curves: (3, G) kinematic tilt and its standoff and compliance derivatives on the grid,
-    interpolated together (one search for the three) and solved by normal equations."""
+    and their degrees of freedom, per model: the standoff, compliance and zero corrections
+    fitted by linear least squares, with the models' optional terms, the tag's scale and
+    the arm's yield (the curves' last row). A tag that reads the tilt a few per cent low, as
+    through a camera off the pivot axis, would otherwise pass for a longer latency: it too
+    puts the tag below the kinematics while the tilt rises.
+    curves: (K, G) kinematic tilt and its derivatives by its constants on the grid,
+    interpolated together (one search for all) and solved by normal equations, with each
+    model's ridges, whose penalty counts in its rss."""
     j = np.clip(np.searchsorted(t_grid, t_capture), 1, len(t_grid) - 1)
-    t0, t1 = t_grid[j - 1], t_grid[j]
-    w = (t_capture - t0) / (t1 - t0)
-    kin, d_standoff, d_compliance = curves[:, j - 1] * (1.0 - w) + curves[:, j] * w
-    r = y - kin
-    out = []
-    for A in (
-        np.column_stack([d_standoff, d_compliance, np.ones_like(kin)]),
-        np.column_stack([d_standoff, d_compliance, np.ones_like(kin), kin]),
-    ):
-        AtA = A.T @ A + 1e-12 * np.eye(A.shape[1])
-        resid = r - A @ np.linalg.solve(AtA, A.T @ r)
-        out.append(float(resid @ resid))
-    return out[0], out[1], len(r) - 4
+    t0 = t_grid[j - 1]
+    w = (t_capture - t0) / (t_grid[j] - t0)
+    v = curves[:, j - 1]
+    v += (curves[:, j] - v) * w
+    r = y - v[0]
+    # One Gram matrix of every column serves all models: each solves its own sub-block.
+    A = np.vstack([v[1:3], np.ones_like(w), v[0], v[3:]])
+    G, b, rr = A @ A.T, A @ r, float(r @ r)
+    rss, dof = [], []
+    for m in models:
+        Gs = G[m.cols][:, m.cols]
+        bs = b[m.cols]
+        x = np.linalg.solve(Gs + np.diag(m.weight + 1e-12), bs + m.weight * m.mean)
+        # |r - A x|^2 from the Gram matrix, plus the ridges' penalty.
+        dx = x - m.mean
+        rss.append(rr - 2.0 * float(x @ bs) + float(x @ Gs @ x) + float(m.weight @ (dx * dx)))
+        dof.append(len(r) - len(m.cols))
+    return rss, dof

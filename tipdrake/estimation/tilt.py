@@ -4,9 +4,13 @@ A tag tracker gives theta at 25-30 Hz with 0.1-0.4 deg of noise and some latency
 the ball fingertip stays on a planar face the tilt is a function of where the fingertip
 is, which forward kinematics measures far better:
     theta = atan2(x, z) + asin((c - k N) / hypot(x, z))     (x, z: ball centre in {O})
-with c the face's standoff from the pivot plus the ball radius and k the contact
-compliance. Fitting the two constants to all tag frames of a trial and then using the
-kinematic tilt removes most of the tag noise and latency from the regressor. The fit is
+with c the face's standoff from the pivot plus the ball radius and k the face's contact
+compliance, where x is the logged ball centre less the arm's yield a P (P the force along
+the push: an arm that yields leaves the real ball behind the encoders' one). The loading
+ramp measures k + a, and the tilt tells them apart by the friction force, which turns P
+away from N in opposite senses on the push and on the retract. Fitting the constants to
+all tag frames of a trial and then using the kinematic tilt removes most of the tag noise
+and latency from the regressor. The fit is
 checked: if the tag disagrees with the kinematics beyond its own noise (a curved face, a
 fingertip that slipped, an object that slid or yawed) the smoothed tag tilt is used instead.
 """
@@ -28,6 +32,11 @@ TAG_SCALE_SD = 0.03
 # A scale further from 1 is not a camera's misalignment (cos 18 deg) but a tag that sees
 # less rotation than the kinematics imply: the object slides, or the face is not planar.
 MAX_TAG_SCALE_ERROR = 0.05
+# The arm's share of the loading ramp's compliance (mean, SD): a stiff arm gives none and
+# a yielding one most of it (a real rig's fitted -1.7...+0.5 mm/N), so the prior is the
+# middle. Without a loading ramp the arm's yield has a prior of 0 +- ARM_YIELD_SD (m/N).
+ARM_SHARE = (0.5, 0.5)
+ARM_YIELD_SD = 1e-3
 
 
 @dataclass
@@ -43,8 +52,9 @@ class TiltEstimate:
     zero_se: float = float("nan")  # rad, standard error of the tag's rest zero
     note: str = ""
     scale: float = float("nan")  # the tag's tilt per radian of the kinematic tilt (fitted)
-    # (2, 2) covariance of (standoff, compliance) from the kinematic fit, or None
+    # (3, 3) covariance of (standoff, compliance, arm_yield) from the kinematic fit, or None
     constants_cov: np.ndarray | None = None
+    arm_yield: float = 0.0  # m/N, a: the logged ball leads the real one by a P
 
 
 @dataclass
@@ -53,7 +63,7 @@ class ContactPrior:
 
     standoff: float  # m, c
     standoff_se: float
-    compliance: float  # m/N, k
+    compliance: float  # m/N, the face's and the arm's in series (k + a)
     compliance_se: float
 
 
@@ -76,6 +86,7 @@ def refine_tilt(
     fallback_grid: np.ndarray,
     prior: ContactPrior | None = None,
     rest_count: float = 0.0,
+    push_grid: np.ndarray | None = None,
 ) -> TiltEstimate:
     """Zero the tag tilt at rest, fit the contact kinematics to it, pick the better tilt.
 
@@ -84,12 +95,15 @@ def refine_tilt(
     force n on the estimator's grid; the result is on that grid. `fallback_grid` is the tag
     tilt on the grid, used when the kinematics do not explain the tag.
 
-    The fit has three unknowns: the standoff c, the compliance k and what is left of the
-    tag's zero offset after rest zeroing (d0, with that zeroing's standard error as a prior).
-    `prior`, from the contact's loading ramp (where the ball first touched the face and how
-    stiff the contact is), anchors c and k mechanically: the tag then only has to confirm
-    the tilt's shape, not supply its zero. `rest_count`: how many frames the camera took at
-    rest, if more than `rest` flags (a tag whose reading does not change shows as one frame).
+    The fit has five unknowns: the standoff c, the face's compliance k, the arm's yield a
+    (with `push_grid`, the force along the push; else 0), what is left of the tag's zero
+    offset after rest zeroing (d0, with that zeroing's standard error as a prior) and the
+    tag's scale. `prior`, from the contact's loading ramp (where the ball first touched the
+    face and how stiff the contact is), anchors c and k + a mechanically: the tag then only
+    has to confirm the tilt's shape, not supply its zero. The split of k + a has a prior at
+    its middle (ARM_SHARE), which a short tilt range leaves it at. `rest_count`: how many
+    frames the camera took at rest, if more than `rest` flags (a tag whose reading does not
+    change shows as one frame).
     """
     offset = float(np.median(theta_frames[rest])) if rest.any() else 0.0
     noise = white_noise_sd(theta_frames) if len(theta_frames) > 10 else float("nan")
@@ -107,36 +121,66 @@ def refine_tilt(
             note="too few tag frames to fit the contact kinematics",
         )
     tf = t_frames[tipping]
-    x, z, n = (np.interp(tf, t_grid, v) for v in (x_grid, z_grid, n_grid))
+    push = np.zeros_like(n_grid) if push_grid is None else push_grid
+    x, z, n, fp = (np.interp(tf, t_grid, v) for v in (x_grid, z_grid, n_grid, push))
     y = theta_frames[tipping] - offset
-    rho = np.hypot(x, z)
-    base = np.arctan2(x, z)
-    # Priors as extra least-squares rows, in units of the tag's noise.
+    rho0 = np.hypot(x, z)
     if prior is None:
-        prior = ContactPrior(float(np.median(rho * np.sin(y - base))), np.inf, 0.0, np.inf)
-    prior_mu = np.array([prior.standoff, prior.compliance, 0.0, 1.0])
-    prior_se = np.array([prior.standoff_se, prior.compliance_se, zero_se, TAG_SCALE_SD])
-    prior_w = np.where(np.isfinite(prior_se), white / prior_se, 0.0)
-    # Gauss-Newton on four parameters, vectorised: a handful of iterations converge and
-    # cost microseconds, where scipy.optimize's per-call overhead would dominate the budget.
-    params = prior_mu.copy()  # c, k, d0, scale
-    for _ in range(10):
-        c, k, d0, scale = params
+        prior = ContactPrior(
+            float(np.median(rho0 * np.sin(y - np.arctan2(x, z)))), np.inf, 0.0, np.inf
+        )
+    # Priors as extra least-squares rows L params = mu, in units of the tag's noise.
+    total_se = prior.compliance_se
+    share_sd = ARM_SHARE[1] * prior.compliance if np.isfinite(total_se) else ARM_YIELD_SD
+    L = np.array(
+        [
+            [1.0, 0.0, 0.0, 0.0, 0.0],  # c
+            [0.0, 1.0, 1.0, 0.0, 0.0],  # k + a, the loading ramp's
+            [0.0, 0.0, 1.0, 0.0, 0.0],  # a
+            [0.0, 0.0, 0.0, 1.0, 0.0],  # d0
+            [0.0, 0.0, 0.0, 0.0, 1.0],  # scale
+        ]
+    )
+    mu = np.array([prior.standoff, prior.compliance, ARM_SHARE[0] * prior.compliance, 0.0, 1.0])
+    se = np.array([prior.standoff_se, total_se, share_sd, zero_se, TAG_SCALE_SD])
+    if push_grid is None:
+        mu[2], se[2] = 0.0, 1e-12 * white  # no push force: no arm yield to fit
+    w = np.where(np.isfinite(se), white / se, 0.0)
+    Lw = L * w[:, None]
+    P = Lw.T @ Lw
+    params = np.array([mu[0], (1 - ARM_SHARE[0]) * mu[1], mu[2], 0.0, 1.0])
+    if push_grid is None:
+        params[1] = mu[1]
+
+    def model(params):
+        c, k, a, d0, scale = params
+        xa = x - a * fp
+        rho = np.hypot(xa, z)
         u = np.clip(c - k * n, -0.999 * rho, 0.999 * rho)
-        g = 1.0 / np.sqrt(rho**2 - u**2)
-        kin = base + np.arcsin(u / rho)
-        J = np.column_stack([scale * g, -scale * g * n, np.ones_like(g), kin])
-        r = y - (scale * kin + d0)
-        JtJ = J.T @ J + np.diag(prior_w**2)
-        step = np.linalg.solve(JtJ + 1e-12 * np.eye(4), J.T @ r + prior_w**2 * (prior_mu - params))
+        root = np.sqrt(rho**2 - u**2)
+        kin = np.arctan2(xa, z) + np.arcsin(u / rho)
+        dkin_dx = (z - u * xa / root) / rho**2
+        J = np.column_stack(
+            [scale / root, -scale * n / root, -scale * fp * dkin_dx, np.ones_like(kin), kin]
+        )
+        return scale * kin + d0, J
+
+    # Gauss-Newton on five parameters, vectorised: a handful of iterations converge and
+    # cost microseconds, where scipy.optimize's per-call overhead would dominate the budget.
+    for _ in range(10):
+        fitted, J = model(params)
+        r = y - fitted
+        step = np.linalg.solve(
+            J.T @ J + P + 1e-12 * np.eye(5), J.T @ r + Lw.T @ (w * (mu - L @ params))
+        )
         params = params + step
         if abs(step[0]) < 1e-10:
             break
-    c, k, d0, scale = params
-    u = np.clip(c - k * n, -0.999 * rho, 0.999 * rho)
-    resid = y - (scale * (base + np.arcsin(u / rho)) + d0)
-    s2 = max(float(resid @ resid) / max(1, len(resid) - 4), white**2)
-    cov = np.linalg.inv(J.T @ J + np.diag(prior_w**2)) * s2
+    fitted, J = model(params)
+    c, k, a, d0, scale = params
+    resid = y - fitted
+    s2 = max(float(resid @ resid) / max(1, len(resid) - 5), white**2)
+    cov = np.linalg.inv(J.T @ J + P + 1e-12 * np.eye(5)) * s2
     c_se = float(np.sqrt(cov[0, 0]))
     # Low-frequency residual: what averaging over ~0.5 s of frames leaves.
     rate = len(tf) / max(1e-9, float(tf[-1] - tf[0]))
@@ -168,10 +212,12 @@ def refine_tilt(
             zero_se,
             note=note,
             scale=scale,
+            arm_yield=a,
         )
-    rho_g = np.hypot(x_grid, z_grid)
+    xa_g = x_grid - a * push
+    rho_g = np.hypot(xa_g, z_grid)
     u_g = np.clip(c - k * n_grid, -0.999 * rho_g, 0.999 * rho_g)
-    theta_kin = np.arctan2(x_grid, z_grid) + np.arcsin(u_g / rho_g)
+    theta_kin = np.arctan2(xa_g, z_grid) + np.arcsin(u_g / rho_g)
     theta_kin = np.where(n_grid > 0, np.maximum(theta_kin, 0.0), 0.0)
     return TiltEstimate(
         theta_kin,
@@ -184,5 +230,6 @@ def refine_tilt(
         low_rms,
         zero_se,
         scale=scale,
-        constants_cov=cov[:2, :2],
+        constants_cov=cov[:3, :3],
+        arm_yield=a,
     )
