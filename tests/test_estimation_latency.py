@@ -145,3 +145,23 @@ def test_an_arm_that_yields_stays_inside_the_interval():
             lo <= e.truth[k] <= hi for k, (lo, hi) in (("mass", c.mass_ci95), ("z_c", c.z_c_ci95))
         ]
     assert covered[0] >= 17 and covered[1] >= 17, covered
+
+
+@pytest.mark.slow
+def test_the_arm_yield_is_told_from_the_face_compliance():
+    """A stiff arm reads as a small yield and a 1.7 mm/N one as about that (the paper's
+    three light objects, four draws of a real rig's tag each; the face's own compliance is
+    0.33 mm/N, which the loading ramp cannot split from the arm's)."""
+    objects = OBJECTS[:3]
+    medians = []
+    for compliance in (0.0, 1.7e-3):
+        fitted = []
+        for obj in objects:
+            for seed in range(4):
+                rng = np.random.default_rng(seed)
+                base = SyntheticConfig(eta=0.5, arm_compliance=compliance)
+                e = estimate(make_trial(obj, real_rig_config(rng, base=base), seed=seed))
+                assert e.ok, e.reason
+                fitted.append(e.to_json()["arm_yield"])
+        medians.append(float(np.median(fitted)))
+    assert medians[0] < 0.5e-3 and 1.2e-3 < medians[1] < 2.4e-3, medians
