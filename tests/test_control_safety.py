@@ -109,7 +109,9 @@ def _assert_latched(outputs, first: int, code: FaultCode) -> None:
     assert outputs[first][0] == code
 
 
-@pytest.mark.parametrize("name", list(OBJECTS))
+@pytest.mark.parametrize(
+    "name", [n if n == "box" else pytest.param(n, marks=pytest.mark.slow) for n in OBJECTS]
+)
 def test_nominal_trial_at_eta_0_1_raises_no_fault(name):
     rules, first, _ = _run(_nominal(name))
     assert first is None, rules.reason

@@ -54,6 +54,7 @@ def test_accuracy_and_coverage_over_random_objects(random_results):
     assert cover_m >= 0.9 and cover_z >= 0.9 and cover_t >= 0.9
 
 
+@pytest.mark.slow
 def test_push_and_retract_biased_oppositely_combined_beats_both():
     for seed in range(3):
         e = estimate(make_trial(BOX, SyntheticConfig(eta=0.1), seed=seed))
@@ -98,6 +99,7 @@ def test_nothing_assumes_world_axes():
     assert abs(e.rel_error()["mass"]) < 0.01 and abs(e.rel_error()["z_c"]) < 0.01
 
 
+@pytest.mark.slow
 def test_lighter_objects_get_wider_intervals_not_wrong_answers():
     """Over ten seeds each, the 95 % intervals of a light and a heavy box cover the truth
     (at least 8 of 10: a single seed misses 1 in 20 by design), and the light box's are
@@ -211,6 +213,7 @@ def test_an_ideal_tag_that_repeats_its_rest_reading_still_pins_the_tilt_zero():
     assert abs(err["z_c"]) < 0.003
 
 
+@pytest.mark.slow
 def test_tool_inertia_out_of_contact_stays_out_of_the_force_baseline():
     """Out of contact the F/T still reads the tool's inertia (m_tool a) while the arm moves.
     A move after the retract must not enter the bias/drift baseline: those samples are left

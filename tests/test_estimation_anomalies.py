@@ -5,6 +5,7 @@ tracker, with its dropped frames) raise neither."""
 import dataclasses
 
 import numpy as np
+import pytest
 
 from tipdrake.estimation.anomalies import TILT_GAP_S, force_spikes, sensor_anomalies, tilt_gap
 from tipdrake.estimation.estimate import estimate
@@ -19,6 +20,7 @@ def _contact(trial):
     return trial.t[idx[0]], trial.t[idx[-1]]
 
 
+@pytest.mark.slow
 def test_clean_logs_raise_no_anomaly():
     rng = np.random.default_rng(0)
     for seed in range(12):

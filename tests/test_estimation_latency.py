@@ -61,6 +61,7 @@ def test_dated_frames_let_the_kinematic_tilt_be_used(calibrated):
         assert any(n.startswith("tag latency not logged: calibrated at") for n in e.notes)
 
 
+@pytest.mark.slow
 def test_the_calibrated_estimate_matches_the_logged_one():
     for obj in OBJECTS[:3]:
         undated = estimate(_rig_trial(obj, 0.12, seed=3))
@@ -107,6 +108,7 @@ def test_real_rig_config_draws_a_camera_off_the_pivot_axis_and_a_yielding_arm():
     assert SyntheticConfig().arm_compliance == 0.0
 
 
+@pytest.mark.slow
 def test_a_tracker_off_the_pivot_axis_neither_lengthens_the_latency_nor_scales_the_fit():
     """An 11 deg misalignment reads the tilt 1.8 % low. Without the scale in the fits it
     passed for a longer latency and set the kinematic tilt's constants, which moved z_c by
@@ -127,6 +129,7 @@ def test_a_tracker_off_the_pivot_axis_neither_lengthens_the_latency_nor_scales_t
             assert a == pytest.approx(b, rel=4e-3), (obj.name, name)
 
 
+@pytest.mark.slow
 def test_an_arm_that_yields_stays_inside_the_interval():
     """The loading ramp measures the face's and the arm's compliance together; the tag
     tells them apart (the arm's yield follows the push force, which friction turns away

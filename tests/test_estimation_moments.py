@@ -70,6 +70,7 @@ def test_a_com_prior_sd_widens_mass_but_not_the_moments(box):
         assert width(e.moments()[key]) == pytest.approx(width(full.moments()[key]), rel=1e-6)
 
 
+@pytest.mark.slow
 def test_cli_estimates_a_log_without_com_xy(tmp_path, box):
     trial, _, _ = box
     csv_path, json_path = write_trial(trial, tmp_path / "t")

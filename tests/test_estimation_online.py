@@ -99,6 +99,7 @@ def test_the_tilt_call_stands_on_the_rest_tilt_and_keeps_f_max_tracking():
     assert est.f_max == pytest.approx(1.0, abs=0.01)
 
 
+@pytest.mark.slow
 def test_a_soft_contact_noise_does_not_fake_the_peak():
     """At 100 N/m the loading ramp takes 2.4 s, and noise dips below its running maximum:
     a bare 10 % drop of the 20 ms force called tipping right after contact. The slow force

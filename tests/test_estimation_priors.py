@@ -2,8 +2,10 @@
 far as those priors move the estimate, so a prior that is off by its SD is still covered."""
 
 import json
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -80,10 +82,16 @@ def test_prior_sds_round_trip(tmp_path):
     assert (back.meta.com_xy_sd, back.meta.pivot_sd) == (0.001, 0.002)
 
 
-@pytest.mark.parametrize("value", [-0.001, "2 mm", True])
-def test_a_bad_prior_sd_is_bad_input(tmp_path, value):
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    """One clean trial on disk, copied by the tests that edit it."""
     trial = make_trial(SyntheticObject(), SyntheticConfig(), seed=0)
-    csv_path, json_path = write_trial(trial, tmp_path / "t")
+    return write_trial(trial, tmp_path_factory.mktemp("trial") / "t")
+
+
+@pytest.mark.parametrize("value", [-0.001, "2 mm", True])
+def test_a_bad_prior_sd_is_bad_input(tmp_path, written, value):
+    csv_path, json_path = (Path(shutil.copy(p, tmp_path)) for p in written)
     sidecar = json.loads(json_path.read_text())
     sidecar["com_xy_sd"] = value
     json_path.write_text(json.dumps(sidecar))

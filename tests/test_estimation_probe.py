@@ -41,7 +41,9 @@ def _inside(lo_hi, value) -> bool:
     return lo_hi[0] <= value <= lo_hi[1]
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize(
+    "seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)]
+)
 def test_three_faces_give_mass_and_the_full_com(seed):
     e = estimate_probe(_probe(seed=seed))
     assert e.ok, e.reason
@@ -87,6 +89,7 @@ def test_real_rig_probe_sets_are_covered():
     assert np.all(np.mean(covered, axis=0) >= 0.9), np.mean(covered, axis=0)
 
 
+@pytest.mark.slow
 def test_two_opposite_faces_give_mass_one_planar_coordinate_and_z():
     e = estimate_probe(_probe(faces=("-y", "+y")))
     assert e.ok and e.com[0] is None and e.com_ci95[0] is None
@@ -94,16 +97,19 @@ def test_two_opposite_faces_give_mass_one_planar_coordinate_and_z():
     assert any("not observed" in n for n in e.notes)
 
 
+@pytest.mark.slow
 def test_pushes_in_one_direction_cannot_fix_the_mass():
     e = estimate_probe(_probe(faces=("-y", "-x"), widths=()))
     assert not e.ok and "do not fix the mass" in e.reason
 
 
+@pytest.mark.slow
 def test_a_width_between_edges_that_are_not_opposite_is_refused():
     e = estimate_probe(_probe(widths=(Width(0, 2, 0.1, 0.0),)))
     assert not e.ok and "do not tip about opposite parallel edges" in e.reason
 
 
+@pytest.mark.slow
 def test_a_wrong_width_moves_the_estimate_and_its_sd_widens_it():
     good = estimate_probe(_probe())
     off = estimate_probe(_probe(widths=(Width(0, 1, BLOCK.size_y + 0.003, 0.0),)))
@@ -113,6 +119,7 @@ def test_a_wrong_width_moves_the_estimate_and_its_sd_widens_it():
     assert width(unsure.mass_ci95) > 3 * width(good.mass_ci95)
 
 
+@pytest.mark.slow
 def test_cli_estimates_a_probe_file(tmp_path, written):
     path = written
     assert len(read_probe(path).trials) == 3

@@ -67,6 +67,7 @@ def max_commanded_step(emulator) -> float:
     return float(np.abs(np.diff(commands, axis=0)).max())
 
 
+@pytest.mark.slow
 def test_lossy_delayed_duplicated_reordered_link_keeps_running_within_step_limit(session):
     faults = EgmFaultInjection(
         loss=0.2, delay_spike_probability=0.02, delay_spike_s=0.05, duplicate=0.1,
@@ -86,6 +87,7 @@ def test_lossy_delayed_duplicated_reordered_link_keeps_running_within_step_limit
     assert emulator.reference()[0] > Q0[0] + 0.1
 
 
+@pytest.mark.slow
 def test_robot_stops_sending_session_reports_comm_timeout_and_holds(session):
     faults = EgmFaultInjection(stop_sending_after_s=0.3)
     run_pair(session, faults, Q0 + 0.5, seconds=0.3 + SLACK_COMM_TIMEOUT_S + 0.5)

@@ -116,6 +116,7 @@ def test_unknown_object_refused():
         derive_tipping_setup("teapot", RigidTransform())
 
 
+@pytest.mark.slow
 def test_heart_mesh_is_closed_and_regenerates_identically(tmp_path):
     obj = models_dir() / "objects" / "heart.obj"
     committed = obj.read_text()

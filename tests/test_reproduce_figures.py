@@ -3,6 +3,7 @@ rows are made up and the trial log comes from the synthetic generator)."""
 
 import matplotlib.image as mpimg
 import numpy as np
+import pytest
 
 from tipdrake import paper
 from tipdrake.objects import OBJECTS
@@ -45,6 +46,7 @@ def _png_size(path) -> tuple[int, int]:
     return image.shape[1], image.shape[0]
 
 
+@pytest.mark.slow
 def test_figures_and_report_from_a_results_dir(tmp_path):
     name = RunSpec("box", 0.1, "mpc", 0).name
     write_trial(make_trial(SyntheticObject(), SyntheticConfig(eta=0.1), seed=1), tmp_path / name)

@@ -67,10 +67,9 @@ def read_probe(path: str | os.PathLike) -> Probe:
     names = data.get("trials")
     if not isinstance(names, list) or len(names) < 2 or not all(isinstance(n, str) for n in names):
         raise TrialFormatError(f"{where}: 'trials' must list at least two trial CSV paths")
-    paths = [(path.parent / name).resolve() for name in names]
-    trials = [read_trial(p) for p in paths]
+    # The file's own fields are checked before its trials are read (each one a CSV).
     widths = [
-        _width(entry, k, len(trials), where) for k, entry in enumerate(data.get("widths", []))
+        _width(entry, k, len(names), where) for k, entry in enumerate(data.get("widths", []))
     ]
     truth = data.get("truth")
     if truth is not None:
@@ -82,6 +81,8 @@ def read_probe(path: str | os.PathLike) -> Probe:
                 f"{where}: 'truth' must have a positive 'mass' and a 'com' of three numbers"
             )
         truth = {"mass": float(mass), "com": np.asarray(com, dtype=float)}
+    paths = [(path.parent / name).resolve() for name in names]
+    trials = [read_trial(p) for p in paths]
     return Probe(paths, trials, widths, data.get("object"), truth)
 
 

@@ -33,8 +33,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tipdrake.estimation.estimate import estimate
-    from tipdrake.report import estimate_table
+    # The inputs are read and checked before the estimator's imports (scipy.signal and
+    # scipy.stats alone take most of a second), so bad input is answered at once.
     from tipdrake.trial import read_trial
 
     if args.plot and Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
@@ -44,6 +44,9 @@ def run(args: argparse.Namespace) -> int:
     if is_probe_file(args.trial):
         return _run_probe(args)
     trial = read_trial(args.trial)
+    from tipdrake.estimation.estimate import estimate
+    from tipdrake.report import estimate_table
+
     est = estimate(trial)
     if args.plot:
         from tipdrake.plots import plot_fit
@@ -68,11 +71,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_probe(args: argparse.Namespace) -> int:
-    from tipdrake.estimation.probe_fit import estimate_probe
     from tipdrake.probe import read_probe
-    from tipdrake.report import probe_table
 
     probe = read_probe(args.trial)
+    from tipdrake.estimation.probe_fit import estimate_probe
+    from tipdrake.report import probe_table
+
     est = estimate_probe(probe)
     if args.plot:
         from tipdrake.plots import plot_probe
