@@ -50,7 +50,8 @@ REPO = Path(__file__).resolve().parents[1]
 # Runs in the baseline's interpreter: its own API (TrialConfig, run_trial) on the trial.
 BASELINE_TRIAL = """
 import json, sys, time
-from tipdrake.experiments import TrialConfig, check_feasibility, run_trial
+from tipdrake.closed_loop import TrialConfig, check_feasibility
+from tipdrake.experiments import run_trial
 from tipdrake.station import GetTippingSetup, LoadScenario, ResolveScenario
 job = json.loads(sys.argv[1])
 start = time.perf_counter()

@@ -37,7 +37,8 @@ def draw(seed: int) -> dict:
 
 
 def run_one(spec: dict) -> dict:
-    from tipdrake.experiments import TrialConfig, check_feasibility, run_trial
+    from tipdrake.closed_loop import TrialConfig, check_feasibility
+    from tipdrake.experiments import run_trial
     from tipdrake.objects import models_dir
     from tipdrake.station import GetTippingSetup, LoadScenario, ResolveScenario
 

@@ -32,14 +32,12 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from tipdrake.experiments import TrialConfig, run_trial
+from tipdrake.closed_loop import TrialConfig
+from tipdrake.experiments import run_trial
 from tipdrake.objects import models_dir
 from tipdrake.station import LoadScenario, MakeStation
-from tipdrake.systems.parallel_camera import (
-    CloseProcessCameras,
-    InlineCameraScene,
-    WorkerStats,
-)
+from tipdrake.systems.camera_worker import InlineCameraScene
+from tipdrake.systems.parallel_camera import CloseProcessCameras, WorkerStats
 from tipdrake.systems.tag_tilt import TagTilt
 
 

@@ -6,8 +6,9 @@ import math
 
 import pytest
 
+from tipdrake.closed_loop import TrialConfig, check_feasibility
 from tipdrake.estimation.online import OnlineConfig
-from tipdrake.experiments import TrialConfig, check_feasibility, run_trial
+from tipdrake.experiments import run_trial
 from tipdrake.objects import models_dir
 from tipdrake.station import LoadScenario
 

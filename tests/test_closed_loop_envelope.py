@@ -10,7 +10,8 @@ import math
 
 import pytest
 
-from tipdrake.experiments import TrialConfig, check_eta, run_trial
+from tipdrake.closed_loop import TrialConfig, check_eta
+from tipdrake.experiments import run_trial
 from tipdrake.station import LoadScenario
 
 TOPPLED = (

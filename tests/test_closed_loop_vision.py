@@ -23,8 +23,9 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ZeroOrderHold
 from pydrake.systems.sensors import ImageRgba8U
 
+from tipdrake.closed_loop import TrialConfig
 from tipdrake.control.safety_rules import FaultCode, SafetyConfig
-from tipdrake.experiments import TrialConfig, run_trial
+from tipdrake.experiments import run_trial
 from tipdrake.objects import TAG_SIZE, models_dir
 from tipdrake.station import CameraPoseOf, LoadScenario
 from tipdrake.systems.tag_tilt import TagTilt

@@ -332,7 +332,8 @@ def _wait_for_line(proc: subprocess.Popen, needle: str, timeout_s: float) -> lis
 
 
 def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, capsys):
-    from tipdrake.experiments import TrialConfig, run_trial
+    from tipdrake.closed_loop import TrialConfig
+    from tipdrake.experiments import run_trial
 
     egm, netft, tilt = _free_udp_ports(3)
     extra = f"\ntime_scale: {RIG_TIME_SCALE}\n"

@@ -8,8 +8,9 @@ import pytest
 
 from tipdrake import paper
 from tipdrake.cli import main as cli_main
+from tipdrake.closed_loop import TrialConfig
 from tipdrake.estimation.estimate import estimate
-from tipdrake.experiments import TrialConfig, ideal_sensors
+from tipdrake.experiments import ideal_sensors
 from tipdrake.noise import TiltNoiseConfig, WrenchNoiseConfig
 from tipdrake.reproduce.results import read_results
 from tipdrake.reproduce.sweep import ProgressBar, RunSpec, plan, run_one

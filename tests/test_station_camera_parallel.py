@@ -14,6 +14,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
@@ -156,7 +157,9 @@ def _camera_on_a_turning_arm(frame_timeout_s: float):
     source = builder.AddSystem(_TurningArm(x0))
     camera = builder.AddSystem(
         ProcessCamera(
-            scenario,
+            yaml_dump_typed(scenario),
+            scenario.camera.width,
+            scenario.camera.height,
             plant.num_positions(),
             plant.num_velocities(),
             rate_hz=RATE,

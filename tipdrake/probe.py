@@ -68,9 +68,7 @@ def read_probe(path: str | os.PathLike) -> Probe:
     if not isinstance(names, list) or len(names) < 2 or not all(isinstance(n, str) for n in names):
         raise TrialFormatError(f"{where}: 'trials' must list at least two trial CSV paths")
     # The file's own fields are checked before its trials are read (each one a CSV).
-    widths = [
-        _width(entry, k, len(names), where) for k, entry in enumerate(data.get("widths", []))
-    ]
+    widths = [_width(entry, k, len(names), where) for k, entry in enumerate(data.get("widths", []))]
     truth = data.get("truth")
     if truth is not None:
         com = truth.get("com") if isinstance(truth, dict) else None

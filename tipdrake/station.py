@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.common.value import AbstractValue
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import (
     AddRigidHydroelasticProperties,
     ClippingRange,
@@ -625,7 +625,9 @@ def _add_camera(builder, plant, scene_graph, scenario: Scenario) -> None:
         sensor = builder.AddNamedSystem(
             "camera0",
             ProcessCamera(
-                scenario,
+                yaml_dump_typed(scenario),
+                camera.width,
+                camera.height,
                 plant.num_positions(),
                 plant.num_velocities(),
                 rate_hz=camera.rate_hz,

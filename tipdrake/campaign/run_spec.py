@@ -130,8 +130,8 @@ def prepare_trial(spec: TrialSpec, objects_dir: Path, row: dict):
     """The spec's TrialConfig with everything decided before motion (the push-start pose,
     the checks, eta as applied, the fault), or None with the refusal written into `row`."""
     # Drake is imported here, in the worker, so the command's input checks stay fast
+    from tipdrake.closed_loop import TrialConfig, check_eta, check_feasibility
     from tipdrake.errors import UsageError
-    from tipdrake.experiments import TrialConfig, check_eta, check_feasibility
     from tipdrake.station import GetTippingSetup, LoadScenario, ResolveScenario
 
     if spec.object is not None:

@@ -124,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise UsageError(str(e)) from None
 
-    from tipdrake.experiments import TrialConfig, check_eta, check_feasibility, run_trial
+    from tipdrake.closed_loop import TrialConfig, check_eta, check_feasibility
+    from tipdrake.experiments import run_trial
     from tipdrake.report import simulate_table
 
     scenario = _scenario(args)

@@ -1,6 +1,6 @@
 """One push-retract trial on the real arm: `tipdrake run --scenario hardware.yaml`.
 
-The diagram is the simulation's (experiments.AddExperimentSystems: kinematics, online
+The diagram is the simulation's (closed_loop.AddExperimentSystems: kinematics, online
 estimator, push-retract controller, safety monitor, differential IK) on top of the hardware
 station (EGM + Net F/T, tipdrake.hardware.station) and a tilt source: the tilt stream of a
 separate vision or motion-capture process (UdpTiltSource) or a camera on this PC
@@ -43,18 +43,18 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 
-from tipdrake.control.push_logic import Phase
-from tipdrake.control.safety_envelope import validate_eta
-from tipdrake.control.safety_rules import SafetyConfig
-from tipdrake.errors import UsageError
-from tipdrake.estimation.estimate import Estimate
-from tipdrake.experiments import (
+from tipdrake.closed_loop import (
     AddExperimentSystems,
     TrialConfig,
     check_feasibility,
     collect_outcome,
     loop_json,
 )
+from tipdrake.control.push_logic import Phase
+from tipdrake.control.safety_envelope import validate_eta
+from tipdrake.control.safety_rules import SafetyConfig
+from tipdrake.errors import UsageError
+from tipdrake.estimation.estimate import Estimate
 from tipdrake.hardware.egm_session import EgmFault, EgmTimeoutError
 from tipdrake.hardware.netft_driver import NetFtTimeoutError
 from tipdrake.hardware.station import (

@@ -108,7 +108,8 @@ def run_one(spec: RunSpec, trials_dir: str | None = None, progress_queue=None) -
     """
     row = empty_row(spec.object, spec.eta, spec.controller, spec.seed)
     try:
-        from tipdrake.experiments import TrialConfig, ideal_sensors, run_trial
+        from tipdrake.closed_loop import TrialConfig
+        from tipdrake.experiments import ideal_sensors, run_trial
         from tipdrake.station import LoadScenario
 
         scenario = LoadScenario(str(scenario_path(spec.object)))

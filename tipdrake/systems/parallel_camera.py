@@ -33,16 +33,13 @@ import multiprocessing
 import subprocess
 import sys
 import time
-import traceback
 import weakref
 from dataclasses import dataclass
-from multiprocessing import resource_tracker, shared_memory
+from multiprocessing import shared_memory
 from multiprocessing.connection import Connection, wait
-from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.framework import (
     BasicVector,
     Context,
@@ -53,10 +50,7 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.sensors import ImageRgba8U
 
-if TYPE_CHECKING:  # tipdrake.station imports this module
-    from tipdrake.station import Scenario
-
-_CHANNELS = 4  # RGBA
+CHANNELS = 4  # RGBA
 
 
 @dataclass
@@ -72,100 +66,9 @@ class WorkerStats:
     blocked_wall_s: float = 0.0
 
 
-@dataclass
-class InlineCameraScene:
-    """A scenario's station with camera0 rendered inline, and the contexts to render it at
-    any plant state: what the render worker draws with, and what benchmarks time."""
-
-    station: object  # Diagram
-    plant: object  # MultibodyPlant
-    plant_context: object
-    sensor: object  # RgbdSensor camera0
-    sensor_context: object
-
-    @classmethod
-    def build(cls, scenario: Scenario) -> InlineCameraScene:
-        """From a copy of `scenario` with the camera enabled and rendered inline."""
-        import copy
-
-        from tipdrake.station import MakeStation
-
-        scenario = copy.deepcopy(scenario)
-        scenario.camera.enabled = True
-        scenario.camera.renderer = "inline"
-        station = MakeStation(scenario)
-        context = station.CreateDefaultContext()
-        plant = station.GetSubsystemByName("plant")
-        sensor = station.GetSubsystemByName("camera0")
-        return cls(
-            station,
-            plant,
-            plant.GetMyMutableContextFromRoot(context),
-            sensor,
-            sensor.GetMyContextFromRoot(context),
-        )
-
-    def render(self, q: np.ndarray | None = None) -> ImageRgba8U:
-        """camera0's colour image at plant positions q (the current ones if None)."""
-        if q is not None:
-            self.plant.SetPositions(self.plant_context, q)
-        return self.sensor.color_image_output_port().Eval(self.sensor_context)
-
-
-def _render_loop(conn: Connection) -> None:
-    """Worker body: build the scene once, then render positions on request.
-
-    The scene is tipdrake's own station with the inline camera, built from the very same
-    (resolved) scenario, so geometry, textures, camera pose and intrinsics cannot diverge
-    from the parent's plant. Messages in: ("scene", scenario_yaml, shm_name) first, then
-    ("render", key, q) or ("stop",). Out: ("ready", wall_s), ("done", key, cpu_s) after
-    writing the RGBA image into the shared memory, or ("error", text) before exiting.
-    """
-    shm = None
-    try:
-        wall = time.perf_counter()
-        _, scenario_yaml, shm_name = conn.recv()
-        from pydrake.common.yaml import yaml_load_typed
-
-        from tipdrake.station import Scenario
-
-        scenario = yaml_load_typed(schema=Scenario, data=scenario_yaml)
-        scene = InlineCameraScene.build(scenario)
-        shm = shared_memory.SharedMemory(name=shm_name)
-        # Python < 3.13 registers an attached segment with this process's resource tracker,
-        # which would unlink it when the worker exits: the parent owns it.
-        resource_tracker.unregister(shm._name, "shared_memory")
-        shape = (scenario.camera.height, scenario.camera.width, _CHANNELS)
-        buffer = np.ndarray(shape, dtype=np.uint8, buffer=shm.buf)
-        scene.render()  # the first render initialises VTK: part of start-up
-        conn.send(("ready", time.perf_counter() - wall))
-        while True:
-            message = conn.recv()
-            if message[0] == "stop":
-                break
-            _, key, q = message
-            cpu = time.process_time()
-            buffer[...] = scene.render(q).data
-            conn.send(("done", key, time.process_time() - cpu))
-    except (EOFError, KeyboardInterrupt):
-        pass  # the parent went away: nothing left to render for
-    except BaseException:  # report anything else to the parent instead of dying silently
-        try:
-            conn.send(("error", traceback.format_exc()))
-        except OSError:
-            pass
-    finally:
-        if shm is not None:
-            shm.close()
-        conn.close()
-
-
-def _worker_main() -> None:
-    """Entry point of the worker interpreter: `python -c ... FD`, FD its end of the pipe."""
-    _render_loop(Connection(int(sys.argv[1])))
-
-
-_WORKER_COMMAND = "from tipdrake.systems.parallel_camera import _worker_main; _worker_main()"
+# The worker interpreter's entry point (tipdrake.systems.camera_worker builds the scene with
+# tipdrake.station, which imports this module: by name, so that no import cycle forms).
+_WORKER_COMMAND = "from tipdrake.systems.camera_worker import worker_main; worker_main()"
 
 
 def _shutdown(process: subprocess.Popen, conn: Connection, shm) -> None:
@@ -196,7 +99,7 @@ class _Worker:
 
     def __init__(self, name: str, scenario_yaml: str, width: int, height: int):
         self.name = name
-        self._shape = (height, width, _CHANNELS)
+        self._shape = (height, width, CHANNELS)
         self._shm = shared_memory.SharedMemory(create=True, size=int(np.prod(self._shape)))
         self._image = np.ndarray(self._shape, dtype=np.uint8, buffer=self._shm.buf)
         # A fresh interpreter (never a fork of one that may hold VTK/EGL state), started by
@@ -290,15 +193,18 @@ class _Worker:
 class ProcessCamera(LeafSystem):
     """A colour camera whose frames are rendered by a worker process (module docstring).
 
-    scenario: the station's RESOLVED Scenario (tipdrake.station.ResolveScenario), camera
-    block included; the worker builds its scene from it. Input `plant_state` is the plant's
-    full state [q; v] (its first num_positions entries are used). Outputs `rgb_image`
-    (ImageRgba8U, width x height of the scenario's camera) and `image_time` (1, s).
+    scene_yaml: the station's RESOLVED Scenario (tipdrake.station.ResolveScenario), camera
+    block included, as pydrake.common.yaml dumps it; the worker builds its scene from it.
+    width, height: its camera's image size. Input `plant_state` is the plant's full state
+    [q; v] (its first num_positions entries are used). Outputs `rgb_image` (ImageRgba8U,
+    width x height) and `image_time` (1, s).
     """
 
     def __init__(
         self,
-        scenario: Scenario,
+        scene_yaml: str,
+        width: int,
+        height: int,
         num_positions: int,
         num_velocities: int,
         *,
@@ -323,8 +229,7 @@ class ProcessCamera(LeafSystem):
         self._nq = int(num_positions)
         self._startup_timeout_s = float(startup_timeout_s)
         self._frame_timeout_s = float(frame_timeout_s)
-        camera = scenario.camera
-        self._worker = _Worker(name, yaml_dump_typed(scenario), camera.width, camera.height)
+        self._worker = _Worker(name, scene_yaml, width, height)
 
         self.DeclareVectorInputPort("plant_state", num_positions + num_velocities)
         # [capture time, q]: the state the pending frame shows, NaN before the first capture.
