@@ -18,6 +18,8 @@ from tipdrake.hardware.station import (
     MakeHardwareStation,
     ShutdownHardwareStation,
 )
+from tipdrake.objects import models_dir
+from tipdrake.station import CHEAT_PORTS, LoadScenario, MakeStation
 
 Q0 = np.array([0.0, 0.2, -0.2, 0.0, 0.6, 0.0])
 
@@ -112,3 +114,31 @@ def test_egm_sim_command_streams_to_a_session_and_rejects_bad_flags(capsys):
         thread.join(3.0)
         assert result["rc"] == 0
     assert "sent" in capsys.readouterr().out
+
+
+def _port_names(diagram) -> tuple[set[str], set[str]]:
+    inputs = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
+    outputs = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
+    return inputs, outputs
+
+
+def test_make_station_with_hardware_exports_the_simulated_station_ports():
+    """One MakeStation: with hardware=True the EGM + Net F/T station of scenario.hardware,
+    whose ports are exactly the simulated station's less its cheat ports."""
+    ft = NetFtEmulator(NetFtEmulatorConfig(port=0), wrench_source=lambda t: np.zeros(6))
+    ft.start()
+    scenario = LoadScenario(str(models_dir() / "scenarios" / "box.yaml"))
+    scenario.camera.enabled = False
+    scenario.hardware.egm.port = 0
+    scenario.hardware.netft.port = ft.local_address[1]
+    station = MakeStation(scenario, hardware=True)
+    try:
+        assert station.HasSubsystemNamed("egm_robot_interface")
+        hw_inputs, hw_outputs = _port_names(station)
+    finally:
+        ShutdownHardwareStation(station)
+        ft.stop()
+    sim_inputs, sim_outputs = _port_names(MakeStation(scenario))
+    assert hw_inputs == sim_inputs
+    assert hw_outputs == sim_outputs - set(CHEAT_PORTS)
+    assert set(CHEAT_PORTS) <= sim_outputs

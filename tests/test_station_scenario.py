@@ -58,11 +58,6 @@ def test_tamsi_is_refused():
         MakeStation(scenario)
 
 
-def test_hardware_is_built_elsewhere():
-    with pytest.raises(NotImplementedError, match="tipdrake.hardware"):
-        MakeStation(Scenario(), hardware=True)
-
-
 def test_exported_ports():
     station = MakeStation(Scenario())
     inputs = {station.get_input_port(i).get_name() for i in range(station.num_input_ports())}
@@ -74,6 +69,8 @@ def test_exported_ports():
         "irb120.state",
         "ft_sensor.wrench",
         "ft_sensor.wrench_true",
+        "irb120.egm_fault",
+        "ft_sensor.stale",
         "object.pose",
         "object.state",
         "contact_results",
@@ -81,6 +78,9 @@ def test_exported_ports():
     assert station.GetInputPort("irb120.position").size() == 6
     assert station.GetOutputPort("ft_sensor.wrench").size() == 6
     assert station.GetOutputPort("object.state").size() == 13
+    context = station.CreateDefaultContext()
+    for name in ("irb120.egm_fault", "ft_sensor.stale"):  # a simulated link never faults
+        assert station.GetOutputPort(name).Eval(context)[0] == 0.0
 
 
 def test_automatic_placement_and_push_start():

@@ -1,14 +1,18 @@
 """The simulated tipping rig: IRB120 + wrist F/T sensor + ball finger, a table, one object.
 
 `MakeStation(scenario)` returns a Diagram exporting the same port names as the hardware
-station (DESIGN.md), so controllers and estimators run unchanged on either:
+station, `MakeStation(scenario, hardware=True)` (DESIGN.md), so controllers and estimators
+run unchanged on either:
 
   inputs   irb120.position (6, rad, desired joints), ft_sensor.tare (1)
   outputs  irb120.position_measured (6), irb120.velocity_estimated (6),
            ft_sensor.wrench (6: torque then force, sensor frame, tared, noisy),
+           irb120.egm_fault (1, 0: none), ft_sensor.stale (1, 0: fresh) -- a simulated
+           link never faults, so a monitor written for the real arm runs here unchanged,
            camera0.rgb_image, camera0.image_time (only when scenario.camera.enabled)
   cheats   object.pose (RigidTransform), object.state (13), contact_results,
-           ft_sensor.wrench_true (noiseless, untared), irb120.state (12)
+           ft_sensor.wrench_true (noiseless, untared), irb120.state (12): CHEAT_PORTS,
+           which the hardware station does not have
 
 Frames (model instance `tool`): sensor frame `ft_sensor` (origin on the flange face, +z
 along the tool), fingertip frame `fingertip` (ball centre, same axes). Controllers do their
@@ -59,6 +63,7 @@ from pydrake.multibody.tree import Frame, WeldJoint
 from pydrake.solvers import Solve
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
+    ConstantVectorSource,
     Demultiplexer,
     StateInterpolatorWithDiscreteDerivative,
     ZeroOrderHold,
@@ -67,6 +72,7 @@ from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
 from pydrake.trajectories import PiecewisePolynomial
 
 from tipdrake.errors import UsageError
+from tipdrake.hardware.station import HardwareStationConfig, MakeHardwareStation
 from tipdrake.noise import WrenchNoiseConfig
 from tipdrake.objects import (
     PACKAGE_NAME,
@@ -80,6 +86,13 @@ from tipdrake.objects import (
 from tipdrake.systems.ft_sensor import FtSensor
 from tipdrake.systems.parallel_camera import CaptureTime, ProcessCamera
 
+CHEAT_PORTS = (
+    "object.pose",
+    "object.state",
+    "contact_results",
+    "ft_sensor.wrench_true",
+    "irb120.state",
+)
 ARM_URL = f"package://{PACKAGE_NAME}/irb120/irb120.sdf"
 TOOL_URL = f"package://{PACKAGE_NAME}/irb120/tool.sdf"
 TABLE_URL = f"package://{PACKAGE_NAME}/objects/table.sdf"
@@ -204,6 +217,8 @@ class Scenario:
     pair coefficients (object-table, finger-object). fingertip_mesh_resolution: the
     fingertip's hydroelastic mesh resolution hint (m); None: the tool model's (4 mm,
     converged). Coarser is faster and less faithful (models/irb120/tool.sdf).
+    hardware: the real rig's EGM and Net F/T (MakeStation(..., hardware=True)); unused in
+    simulation.
     """
 
     object: str = "box"
@@ -222,6 +237,7 @@ class Scenario:
     plant: MultibodyPlantConfig = field(default_factory=_default_plant_config)
     ft_sensor: FtSensorConfig = field(default_factory=FtSensorConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    hardware: HardwareStationConfig = field(default_factory=HardwareStationConfig)
 
     @property
     def push_direction_W(self) -> np.ndarray:
@@ -677,7 +693,11 @@ def _add_camera(builder, plant, scene_graph, scenario: Scenario) -> None:
 
 
 def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Diagram:
-    """The simulated station Diagram (ports in the module docstring).
+    """The station Diagram (ports in the module docstring): simulated, or with
+    hardware=True the real arm and F/T sensor of scenario.hardware
+    (tipdrake.hardware.station: building it opens the EGM port, and
+    ShutdownHardwareStation must follow). The camera of the real rig is the tilt source's
+    (tipdrake.hardware.run), so the hardware station has no camera0 ports.
 
     The scenario's automatic fields (object_pose, q0) are filled by ResolveScenario; the
     arm starts at q0, so command q0 at t = 0 for a still start.
@@ -685,9 +705,7 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     "meshcat_visualizer" is added; see tipdrake.replay for recording).
     """
     if hardware:
-        raise NotImplementedError(
-            "the hardware station is built by tipdrake.hardware (EGM + Net F/T + camera)"
-        )
+        return MakeHardwareStation(scenario.hardware)
     scenario = ResolveScenario(scenario)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
@@ -758,6 +776,9 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     builder.ExportInput(ft.GetInputPort("tare"), "ft_sensor.tare")
     builder.ExportOutput(ft.GetOutputPort("wrench"), "ft_sensor.wrench")
     builder.ExportOutput(ft.GetOutputPort("wrench_true"), "ft_sensor.wrench_true")
+    for name in ("irb120.egm_fault", "ft_sensor.stale"):
+        healthy = builder.AddNamedSystem(name.replace(".", "_"), ConstantVectorSource([0.0]))
+        builder.ExportOutput(healthy.get_output_port(), name)
 
     selector = builder.AddNamedSystem("object_pose", _BodyPoseSelector(object_body_index))
     builder.Connect(plant.get_body_poses_output_port(), selector.get_input_port())

@@ -61,12 +61,17 @@ from tipdrake.hardware.station import (
     EGM_SYSTEM_NAME,
     NETFT_SYSTEM_NAME,
     HardwareStationConfig,
-    MakeHardwareStation,
     ShutdownHardwareStation,
 )
 from tipdrake.hardware.udp_tilt import UdpTiltConfig, UdpTiltReceiver, UdpTiltSource
 from tipdrake.objects import TAG_ID, TAG_SIZE
-from tipdrake.station import GetTippingSetup, GetToolMass, ResolveScenario, Scenario
+from tipdrake.station import (
+    GetTippingSetup,
+    GetToolMass,
+    MakeStation,
+    ResolveScenario,
+    Scenario,
+)
 from tipdrake.trial import Trial, TrialMeta
 
 # No `from __future__ import annotations`: pydrake's yaml loader reads these dataclasses'
@@ -101,7 +106,8 @@ class HardwareScenario:
     setup: the geometry as a simulation Scenario (robot base, object name or SDF and its
     pose on the table, push yaw and height, q0, friction estimates). The object's pivot line
     and planar CoM come from it (the method assumes the planar CoM is known); its SDF mass is
-    NOT taken as truth here. setup's plant, ft_sensor noise and camera are not used.
+    NOT taken as truth here. setup's plant, ft_sensor noise and camera are not used, and
+    `hardware` here takes the place of setup.hardware for MakeStation(..., hardware=True).
     """
 
     setup: Scenario = field(default_factory=Scenario)
@@ -221,7 +227,8 @@ def BuildHardwareTrialDiagram(hw: HardwareScenario) -> HardwareTrialDiagram:
     builder = DiagramBuilder()
     close_tilt, tilt = _make_tilt(builder, hw, setup)
     try:
-        station = builder.AddNamedSystem("station", MakeHardwareStation(hw.hardware))
+        scenario.hardware = hw.hardware
+        station = builder.AddNamedSystem("station", MakeStation(scenario, hardware=True))
     except BaseException:
         close_tilt()
         raise

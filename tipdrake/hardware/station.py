@@ -1,14 +1,15 @@
 """The hardware station: the real IRB120 (EGM) and Net F/T behind the simulated station's ports.
 
-`MakeHardwareStation(config)` returns a Diagram exporting exactly the sim station's names:
-input `irb120.position`, `ft_sensor.tare`; outputs `irb120.position_measured`,
-`irb120.velocity_estimated`, `ft_sensor.wrench`, plus hardware-only `irb120.egm_fault` and
-`ft_sensor.stale` for a safety monitor. The camera (`camera0.rgb_image`) is added by whoever
-owns the camera source. Building the diagram opens the EGM port and starts answering the
-robot (holding it where its first message found it until a target arrives); Simulator
-initialization then waits for the robot's first message and starts the Net F/T stream. Call
-ShutdownHardwareStation when done so the arm is brought to rest, the port released and the
-sensor stream stopped.
+`MakeHardwareStation(config)` (what `tipdrake.station.MakeStation(scenario, hardware=True)`
+builds from scenario.hardware) returns a Diagram exporting exactly the sim station's names,
+less its cheat ports: input `irb120.position`, `ft_sensor.tare`; outputs
+`irb120.position_measured`, `irb120.velocity_estimated`, `ft_sensor.wrench`,
+`irb120.egm_fault` and `ft_sensor.stale` for a safety monitor. The camera
+(`camera0.rgb_image`) is added by whoever owns the camera source. Building the diagram
+opens the EGM port and starts answering the robot (holding it where its first message found
+it until a target arrives); Simulator initialization then waits for the robot's first
+message and starts the Net F/T stream. Call ShutdownHardwareStation when done so the arm is
+brought to rest, the port released and the sensor stream stopped.
 """
 
 from dataclasses import dataclass, field
