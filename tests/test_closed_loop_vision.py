@@ -167,7 +167,7 @@ def test_tag_leaving_the_view_retracts_on_stale_tilt_before_theta_star():
     assert f"(limit {stale_s:.3f} s)" in result.reason
     assert safety.fault == FaultCode.TILT_STALE
     # It waited for the configured age, and no longer than one safety period more.
-    assert stale_s < safety.theta_age <= stale_s + 0.0025
+    assert stale_s < safety.tilt_age <= stale_s + 0.0025
     # The tag was tracked through the contact and lost while tipping, at the fault's age.
     trial = result.trial
     controller = trial_diagram.controller
@@ -175,7 +175,7 @@ def test_tag_leaving_the_view_retracts_on_stale_tilt_before_theta_star():
     assert trial.tag_visible[trial.t <= t_contact].all()
     seen = trial.tag_visible & (trial.t <= safety.t_fault)
     t_last_seen = trial.t[seen].max()
-    assert safety.t_fault - safety.theta_age <= t_last_seen
+    assert safety.t_fault - safety.tilt_age <= t_last_seen
     assert not trial.tag_visible[(trial.t > t_last_seen) & (trial.t <= safety.t_fault)].any()
     theta_lost = trial.theta[trial.t == t_last_seen][0]
     assert 1 * DEG < theta_lost < 5 * DEG

@@ -61,7 +61,7 @@ def _nominal(
         "t": t,
         "wrench": np.column_stack([np.zeros((len(t), 3)), -trial.force]),
         "theta": theta,
-        "theta_age": age,
+        "tilt_age": age,
         "p_fingertip": trial.p,
         "theta_star": theta_star,
         "phase": phase,
@@ -86,7 +86,7 @@ def _run(seq: dict, config: SafetyConfig | None = None):
                 seq["t"][i],
                 seq["wrench"][i],
                 seq["theta"][i],
-                seq["theta_age"][i],
+                seq["tilt_age"][i],
                 seq["p_fingertip"][i],
                 seq["theta_star"][i],
                 seq["phase"][i],
@@ -219,7 +219,7 @@ def _steady(n: int, dt: float = 0.002, **signals) -> dict:
         "t": t,
         "wrench": np.column_stack([np.zeros((n, 3)), 2.0 + 0.03 * rng.standard_normal((n, 3))]),
         "theta": np.zeros(n),
-        "theta_age": np.zeros(n),
+        "tilt_age": np.zeros(n),
         "p_fingertip": np.tile([0.55, 0.0, 0.28], (n, 1)),
         "theta_star": np.full(n, np.nan),
         "phase": np.full(n, 2.0),
@@ -281,17 +281,17 @@ def test_lost_joint_feedback_fires_while_pushing_only():
 def test_stale_tilt_fires_while_pushing_only():
     seq = _copy(_nominal("box"))
     k = _in_push(seq, 0.5)
-    seq["theta_age"][k:] = seq["t"][k:] - seq["t"][k]  # the camera stops delivering
+    seq["tilt_age"][k:] = seq["t"][k:] - seq["t"][k]  # the camera stops delivering
     seq["theta"][k:] = seq["theta"][k]
     rules, first, outputs = _run(seq)
     _assert_latched(outputs, first, FaultCode.TILT_STALE)
-    assert seq["theta_age"][first] > 0.25 >= seq["theta_age"][first - 1]
+    assert seq["tilt_age"][first] > 0.25 >= seq["tilt_age"][first - 1]
     assert rules.reason.startswith("no fresh tilt sample for 0.25")
-    assert _run(_steady(500, phase=3.0, theta_age=lambda t: t))[1] is None
+    assert _run(_steady(500, phase=3.0, tilt_age=lambda t: t))[1] is None
 
 
 def test_no_tilt_ever_while_pushing_is_stale():
-    rules, first, _ = _run(_steady(10, theta_age=math.inf))
+    rules, first, _ = _run(_steady(10, tilt_age=math.inf))
     assert first == 0 and rules.fault == FaultCode.TILT_STALE
 
 
@@ -300,7 +300,7 @@ def test_no_tilt_ever_while_pushing_is_stale():
     [
         ("wrench", "ft_sensor.wrench"),
         ("theta", "theta"),
-        ("theta_age", "theta_age"),
+        ("tilt_age", "tilt_age"),
         ("p_fingertip", "fingertip.position"),
         ("theta_star", "theta_star"),
         ("contact", "contact"),
@@ -354,7 +354,7 @@ def _monitor_diagram(wrench_force: float, wrench_rate: float, phase_switch_t: fl
     builder.Connect(wrench_source.get_output_port(), monitor.GetInputPort("ft_sensor.wrench"))
     constants = {
         "theta": [0.0],
-        "theta_age": [0.0],
+        "tilt_age": [0.0],
         "fingertip.position": [0.55, 0.0, 0.28],
         "theta_star": [math.nan],
         "contact": [1.0],

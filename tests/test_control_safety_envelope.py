@@ -2,6 +2,8 @@
 floor keeps the eta trigger in front of it, offline and in the online estimator."""
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -111,3 +113,15 @@ def test_online_estimator_keeps_an_eta_above_the_floor():
     _, est = _retract_tilt(trial, OnlineConfig(eta=0.1, friction_arm=0.013))
     assert est.retract and est.eta_applied == 0.1
     assert "eta_requested" not in est.trial().meta.extra
+
+
+@pytest.mark.parametrize("etas", ["0.1,1.2", "0.1,x", ","])
+def test_reproduce_checks_its_etas_with_the_same_rule(tmp_path, etas):
+    out = tmp_path / "out"
+    run = subprocess.run(
+        [sys.executable, "-m", "tipdrake.cli", "reproduce", "--etas", etas, "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 2 and run.stderr.count("\n") == 1 and "--etas" in run.stderr
+    assert not out.exists()

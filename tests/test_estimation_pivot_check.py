@@ -65,3 +65,32 @@ def test_a_tilted_rotation_axis_is_warned():
     fit = fit_pivot(y, x, z, n, 0.0, math.radians(1.0), quat, rest, declared)
     assert fit.axis_error == pytest.approx(math.radians(10), abs=1e-6)
     assert [w.code for w in fit.warnings if w.code == "pivot_axis"] == ["pivot_axis"]
+
+
+def _tag_pose_trial(obj, seed: int = 2, **effects):
+    cfg = SyntheticConfig(
+        eta=0.3, log_tilt_age=True, log_quaternion=True, log_tag_position=True, **effects
+    )
+    return make_trial(obj, cfg, seed=seed)
+
+
+def test_the_tag_position_locates_the_rotation_centre_at_the_pivot():
+    for obj in (MONITOR, SyntheticObject()):
+        trial = _tag_pose_trial(obj)
+        e = estimate(trial)
+        assert e.ok and e.warnings == [], [w.message for w in e.warnings]
+        fit = e.to_json()["pivot_fit"]
+        assert fit["point_error"] < 0.001 and fit["point_drift"] < 0.002
+        np.testing.assert_allclose(fit["point"], trial.meta.pivot_point, atol=0.001)
+
+
+def test_a_declared_pivot_off_the_edge_is_found_from_the_tag_pose():
+    trial = _tag_pose_trial(SyntheticObject())
+    true_pivot = trial.meta.pivot_point.copy()
+    trial.meta.pivot_point = true_pivot + np.array([0.0, 0.0, 0.010])  # declared 10 mm high
+    e = estimate(trial)
+    assert "pivot_point" in [w.code for w in e.warnings]
+    fit = e.pivot_fit
+    assert abs(fit.point_error - 0.010) < 0.001
+    np.testing.assert_allclose(fit.point[[0, 2]], true_pivot[[0, 2]], atol=0.001)
+    assert _covers(e)

@@ -119,15 +119,15 @@ def test_udp_tilt_source_outputs_theta_visibility_and_age_on_loopback():
         def out(name: str) -> float:
             return source.GetOutputPort(name).Eval(source_context)[0]
 
-        assert out("theta") == 0.0 and out("tag_visible") == 0.0 and out("theta_age") == np.inf
+        assert out("theta") == 0.0 and out("tag_visible") == 0.0 and out("tilt_age") == np.inf
         sender.send(0.02, True, age_s=0.01)
         assert receiver.wait_for_frame(2.0) is not None
         simulator.AdvanceTo(0.008)
         assert out("theta") == pytest.approx(0.02) and out("tag_visible") == 1.0
-        age = out("theta_age")
+        age = out("tilt_age")
         assert 0.01 <= age < 1.0  # the sender's 10 ms plus this process's delay
         simulator.AdvanceTo(0.108)
-        assert out("theta_age") == pytest.approx(age + 0.1, abs=1e-9)  # grows with time
+        assert out("tilt_age") == pytest.approx(age + 0.1, abs=1e-9)  # grows with time
         receiver._handle(b"garbage", time.monotonic())  # counted, ignored
         sender.send(float("nan"), False)  # tag not seen: theta held, flagged
         deadline = time.monotonic() + 2.0
@@ -135,7 +135,7 @@ def test_udp_tilt_source_outputs_theta_visibility_and_age_on_loopback():
             time.sleep(0.002)
         simulator.AdvanceTo(0.116)
         assert out("theta") == pytest.approx(0.02) and out("tag_visible") == 0.0
-        assert out("theta_age") > age + 0.1
+        assert out("tilt_age") > age + 0.1
         counts = receiver.counts()
         assert counts.malformed == 1 and counts.sequence.received == 2
     finally:

@@ -93,7 +93,7 @@ def test_process_camera_renders_the_inline_cameras_images_on_the_same_schedule()
 
 def test_tag_tilt_stamps_frames_with_their_capture_time():
     """Wired as the trial should be (image_time connected, ticking 1 ms after each output),
-    theta_age is the age of the frame's capture, latency included."""
+    tilt_age is the age of the frame's capture, latency included."""
     scenario = _scenario("process")
     station = MakeStation(scenario)
     builder = DiagramBuilder()
@@ -126,7 +126,7 @@ def test_tag_tilt_stamps_frames_with_their_capture_time():
         simulator.AdvanceTo(t)
         last_capture = math.floor((t - DELAY) * RATE) / RATE  # 14 / 30: output at 0.4967
         assert tilt.GetOutputPort("tag_visible").Eval(tilt_context)[0] == 1.0
-        age = tilt.GetOutputPort("theta_age").Eval(tilt_context)[0]
+        age = tilt.GetOutputPort("tilt_age").Eval(tilt_context)[0]
         assert age == pytest.approx(t - last_capture, abs=1e-9)
         assert abs(tilt.GetOutputPort("theta").Eval(tilt_context)[0]) < math.radians(0.3)
     finally:

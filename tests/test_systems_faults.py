@@ -79,13 +79,13 @@ def test_tilt_faults_hold_the_frame_with_a_growing_age(kind):
     sys = builder.AddSystem(TiltFault(InjectedFault(kind, 0.1, 0.2), PERIOD))
     builder.Connect(src.GetOutputPort("y"), sys.GetInputPort("theta"))
     builder.Connect(visible.get_output_port(), sys.GetInputPort("tag_visible"))
-    builder.Connect(age.get_output_port(), sys.GetInputPort("theta_age"))
+    builder.Connect(age.get_output_port(), sys.GetInputPort("tilt_age"))
     builder.Connect(src.GetOutputPort("phase"), sys.GetInputPort("phase"))
     simulator = Simulator(builder.Build())
     ctx = sys.GetMyContextFromRoot(simulator.get_mutable_context())
 
     def read():
-        return [sys.GetOutputPort(p).Eval(ctx)[0] for p in ("theta", "tag_visible", "theta_age")]
+        return [sys.GetOutputPort(p).Eval(ctx)[0] for p in ("theta", "tag_visible", "tilt_age")]
 
     simulator.AdvanceTo(0.25)
     theta, vis, a = read()

@@ -44,7 +44,7 @@ def _log(wrench_lag_ticks: int):
         ("sensor.rotation", np.eye(3).ravel()),
         ("theta", [0.0]),
         ("tag_visible", [1.0]),
-        ("theta_age", [0.0]),
+        ("tilt_age", [0.0]),
         ("phase", [float(Phase.PUSH)]),
     ):
         const = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))

@@ -187,3 +187,32 @@ def test_tool_mass_round_trips_and_is_optional(tmp_path, small_trial):
     heavy.meta.tool_mass = 0.321
     write_trial(heavy, tmp_path / "tool")
     assert read_trial(tmp_path / "tool.csv").meta.tool_mass == pytest.approx(0.321)
+
+
+def test_tag_position_columns_round_trip(tmp_path, small_trial):
+    trial = copy.copy(small_trial)
+    trial.tag_p = np.column_stack([np.linspace(0.6, 0.61, len(trial)), np.zeros((len(trial), 2))])
+    csv_path, _ = write_trial(trial, tmp_path / "posed")
+    back = read_trial(csv_path)
+    np.testing.assert_allclose(back.tag_p, trial.tag_p, rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "drop, message",
+    [(("qw", "qx", "qy", "qz"), "need the quaternion columns"), (("tag_pz",), "needs all of")],
+)
+def test_tag_position_without_its_orientation_is_bad_input(tmp_path, small_trial, capsys, drop,
+                                                           message):  # fmt: skip
+    trial = copy.copy(small_trial)
+    trial.tag_p = np.zeros((len(trial), 3))
+    csv_path, _ = write_trial(trial, tmp_path / "posed")
+    rows = list(csv.reader(csv_path.open()))
+    keep = [i for i, name in enumerate(rows[0]) if name not in drop]
+    with csv_path.open("w", newline="") as f:
+        csv.writer(f).writerows([[row[i] for i in keep] for row in rows])
+    with pytest.raises(TrialFormatError, match=message):
+        read_trial(csv_path)
+    plot = tmp_path / "fit.png"
+    assert main(["estimate", str(csv_path), "--plot", str(plot)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "tag_p" in err and not plot.exists()

@@ -60,7 +60,7 @@ def _run(source_system, tag_tilt, duration):
     source = builder.AddSystem(source_system)
     tilt = builder.AddSystem(tag_tilt)
     builder.Connect(source.get_output_port(), tilt.GetInputPort("camera0.rgb_image"))
-    names = ("theta", "tag_visible", "theta_age", "tag_rotvec")
+    names = ("theta", "tag_visible", "tilt_age", "tag_rotvec")
     loggers = {n: LogVectorOutput(tilt.GetOutputPort(n), builder, 1 / 60) for n in names}
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(duration)
@@ -77,8 +77,8 @@ def test_constant_tilted_image_with_given_rest_pose():
     after_first_frame = times > 1e-9
     assert np.all(np.abs(data["theta"][0, after_first_frame] - 12 * DEG) < 0.3 * DEG)
     assert np.all(data["tag_visible"][0, after_first_frame] == 1.0)
-    assert np.all(data["theta_age"][0, after_first_frame] < 1 / 30 + 1e-9)
-    assert data["theta_age"][0, 0] == math.inf  # before the first frame: never seen
+    assert np.all(data["tilt_age"][0, after_first_frame] < 1 / 30 + 1e-9)
+    assert data["tilt_age"][0, 0] == math.inf  # before the first frame: never seen
 
 
 def test_rest_tilt_dropout_and_recovery_reach_the_outputs():
@@ -91,7 +91,7 @@ def test_rest_tilt_dropout_and_recovery_reach_the_outputs():
     # The scripted scene steps by 10 deg between two frames: allow that rate (6 rad/s).
     tilt = TagTilt(CAMERA, TAG_SIZE, axis_C=AXIS_C, rate_hz=30.0, max_rate=6.0)
     times, data = _run(_ImageSchedule(windows), tilt, 1.2)
-    theta, visible, age = data["theta"][0], data["tag_visible"][0], data["theta_age"][0]
+    theta, visible, age = data["theta"][0], data["tag_visible"][0], data["tilt_age"][0]
 
     def window(t0, t1):  # logged samples that see frames taken inside [t0, t1)
         return (times > t0 + 1 / 30 + 1e-6) & (times < t1)

@@ -178,7 +178,7 @@ def AddExperimentSystems(
 ):
     """Everything above the station, shared by simulation and the real arm: kinematics,
     the online estimator, the push-retract controller, the safety monitor and differential
-    IK. `station` exports the DESIGN.md ports; `tilt` outputs theta, tag_visible, theta_age.
+    IK. `station` exports the DESIGN.md ports; `tilt` outputs theta, tag_visible, tilt_age.
     wrench_lag_ticks: F/T sample periods by which the station's wrench trails its measured
     joints (OnlineTipEstimator). Returns (estimator, controller, safety)."""
     geometry = meta.geometry()
@@ -235,7 +235,7 @@ def AddExperimentSystems(
         fault = builder.AddNamedSystem(
             "fault_tilt", TiltFault(config.fault, 1.0 / scenario.ft_sensor.rate_hz)
         )
-        for port in ("theta", "tag_visible", "theta_age"):
+        for port in ("theta", "tag_visible", "tilt_age"):
             builder.Connect(tilt.GetOutputPort(port), fault.GetInputPort(port))
         tilt = fault
         fault_systems.append(fault)
@@ -244,7 +244,7 @@ def AddExperimentSystems(
     builder.Connect(kin.GetOutputPort("sensor.rotation"), est.GetInputPort("sensor.rotation"))
     builder.Connect(tilt.GetOutputPort("theta"), est.GetInputPort("theta"))
     builder.Connect(tilt.GetOutputPort("tag_visible"), est.GetInputPort("tag_visible"))
-    builder.Connect(tilt.GetOutputPort("theta_age"), est.GetInputPort("theta_age"))
+    builder.Connect(tilt.GetOutputPort("tilt_age"), est.GetInputPort("tilt_age"))
 
     # Start pose and how fast the tilt grows per metre of push (rigid contact kinematics).
     plant_context = arm.CreateDefaultContext()
@@ -280,7 +280,7 @@ def AddExperimentSystems(
     )
     builder.Connect(wrench, safety.GetInputPort("ft_sensor.wrench"))
     builder.Connect(tilt.GetOutputPort("theta"), safety.GetInputPort("theta"))
-    builder.Connect(tilt.GetOutputPort("theta_age"), safety.GetInputPort("theta_age"))
+    builder.Connect(tilt.GetOutputPort("tilt_age"), safety.GetInputPort("tilt_age"))
     builder.Connect(
         kin.GetOutputPort("fingertip.position"), safety.GetInputPort("fingertip.position")
     )

@@ -170,7 +170,7 @@ def _add_tag_tilt(builder, station, scenario: Scenario, setup):
     capture): ticking together, Drake's simultaneous updates would hand it the previous
     frame, 1/rate_hz more lag (measured on the box at eta 0.5: the estimates 0.5 % from the
     truth-tilt trial's with that lag, 0.1 % without). Frames carry their capture time
-    (camera0.image_time), so theta_age includes the camera's latency.
+    (camera0.image_time), so tilt_age includes the camera's latency.
     """
     from tipdrake.objects import TAG_ID, TAG_SIZE
     from tipdrake.station import CameraPoseOf

@@ -70,6 +70,11 @@ class SyntheticConfig:
     wrench: WrenchNoiseConfig = field(default_factory=WrenchNoiseConfig)
     tilt: TiltNoiseConfig = field(default_factory=TiltNoiseConfig)
     log_quaternion: bool = False
+    # Log the tag's position in W too (tag_px, tag_py, tag_pz; needs log_quaternion): the
+    # tag sits on the side of the object, half way back and at 0.6 of the push height, and
+    # each frame's position has tag_position_sd (m) of white noise per axis.
+    log_tag_position: bool = False
+    tag_position_sd: float = 3e-4
     log_tilt_age: bool = False  # write the tilt's age (latency + hold) as the log's tilt_age
     # Lift-off: the table bears this far inside the pivot edge at the onset (m), less as
     # the tilt grows, until lift_off_tilt (rad). 0: a sharp, rigid edge.
@@ -336,6 +341,11 @@ def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: i
     quat = None
     if cfg.log_quaternion:
         quat = _tag_quaternions(theta_log, frame_id, axis_W, cfg.tilt, rng, cfg.yaw_per_tilt)
+    tag_p = None
+    if cfg.log_tag_position:
+        if quat is None:
+            raise ValueError("log_tag_position needs log_quaternion (a pose is both)")
+        tag_p = pivot + _tag_positions(theta_log, frame_id, obj, cfg, rng) @ R_WO.T
     return Trial(
         t=t_arr,
         force=force_meas,
@@ -346,6 +356,7 @@ def make_trial(obj: SyntheticObject, cfg: SyntheticConfig | None = None, seed: i
         quat=quat,
         phase=np.array(phases),
         tilt_age=age if cfg.log_tilt_age else None,
+        tag_p=tag_p,
     )
 
 
@@ -393,6 +404,24 @@ def _tag_quaternions(
     n_frames = int(frame_id.max()) + 2
     flips = np.where(rng.random(n_frames) < cfg.flip_prob, -1.0, 1.0)
     return q * flips[frame_id + 1][:, None]
+
+
+def _tag_positions(theta_log, frame_id, obj: SyntheticObject, cfg: SyntheticConfig, rng):
+    """The tag's position in {O} for the logged tilt: turned about the rotation centre,
+    which is the pivot or, with cfg.pivot_drift, where the drift has moved it by then."""
+    rest = np.array([-0.5 * obj.face_offset, -0.05, 0.6 * obj.push_height])
+    share = np.clip(theta_log / cfg.pivot_drift_tilt, 0.0, 1.0)
+    centre = np.column_stack(
+        [cfg.pivot_drift[0] * share, np.zeros_like(share), cfg.pivot_drift[1] * share]
+    )
+    rel = rest - centre
+    c, s = np.cos(theta_log), np.sin(theta_log)  # about the pivot axis, {O}'s +y
+    turned = np.column_stack(
+        [c * rel[:, 0] + s * rel[:, 2], rel[:, 1], -s * rel[:, 0] + c * rel[:, 2]]
+    )
+    n_frames = int(frame_id.max()) + 2
+    noise = rng.normal(0.0, cfg.tag_position_sd, (n_frames, 3))[frame_id + 1]
+    return centre + turned + noise
 
 
 def _quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -11,6 +11,9 @@ Rows with tag_visible = 0 are dropped camera frames: their theta or quaternion i
 A second optional column, `tilt_age` (s, >= 0), is how old the row's tilt measurement is
 (a camera's latency plus the time since its frame): the estimator dates each tag frame at
 its capture time, t - tilt_age, instead of when it arrived.
+Optional columns `tag_px, tag_py, tag_pz` (m) are the tag's position in W, with the
+quaternion columns its whole pose: the pivot fit then locates the rotation centre
+(tipdrake.estimation.pivot_check). They need the quaternion columns.
 An optional sidecar key, `tool_mass` (kg, > 0), is the mass whose inertia the F/T reads
 (everything between its measuring point and the fingertip). With it the fit removes the
 tool's inertial force from the logged force and ties the object's inertia to its mass and
@@ -35,6 +38,7 @@ from tipdrake.mechanics import STANDARD_GRAVITY, PivotGeometry
 FORMAT = "tipdrake-trial/1"
 REQUIRED = ("t", "fx", "fy", "fz", "px", "py", "pz")
 QUAT = ("qw", "qx", "qy", "qz")
+TAG_P = ("tag_px", "tag_py", "tag_pz")
 TORQUE = ("tx", "ty", "tz")
 PHASES = ("approach", "push", "retract", "hold")
 MIN_CONTACT_SAMPLES = 20
@@ -110,6 +114,7 @@ class Trial:
     phase: np.ndarray | None = None  # (N,) str
     torque: np.ndarray | None = None  # (N, 3) N m, sensor torques
     tilt_age: np.ndarray | None = None  # (N,) s, age of each row's tilt; None: 0
+    tag_p: np.ndarray | None = None  # (N, 3) m, the tag's position in W, with quat
 
     def __len__(self) -> int:
         return len(self.t)
@@ -247,6 +252,16 @@ def read_trial(path: str | os.PathLike) -> Trial:
     has_quat = all(q in col for q in QUAT)
     if not has_theta and not has_quat:
         raise TrialFormatError(f"{where}: line 1: need a 'theta' column or qw, qx, qy, qz")
+    has_tag_p = any(c in col for c in TAG_P)
+    if has_tag_p and not all(c in col for c in TAG_P):
+        raise TrialFormatError(
+            f"{where}: line 1: the tag position needs all of tag_px, tag_py, tag_pz"
+        )
+    if has_tag_p and not has_quat:
+        raise TrialFormatError(
+            f"{where}: line 1: tag_px, tag_py, tag_pz need the quaternion columns qw, qx, qy, qz "
+            "(a position without its orientation locates no rotation centre)"
+        )
     data_rows = rows[1:]
     if len(data_rows) < MIN_CONTACT_SAMPLES:
         raise TrialFormatError(f"{where}: only {len(data_rows)} samples")
@@ -276,6 +291,7 @@ def read_trial(path: str | os.PathLike) -> Trial:
             raise TrialFormatError(f"{where}: line {i + 2}: column 'tag_visible': must be 0 or 1")
         tag_visible = tv == 1.0
     tilt_cols = set(QUAT if has_quat else ()) | ({"theta"} if has_theta else set())
+    tilt_cols |= set(TAG_P if has_tag_p else ())
     for name, arr in values.items():
         bad = ~np.isfinite(arr)
         if name in tilt_cols and tag_visible is not None:
@@ -344,6 +360,7 @@ def read_trial(path: str | os.PathLike) -> Trial:
         phase=phase,
         torque=torque,
         tilt_age=tilt_age,
+        tag_p=np.column_stack([values[c] for c in TAG_P]) if has_tag_p else None,
     )
     from tipdrake.estimation.segmentation import contact_mask
 
@@ -365,6 +382,8 @@ def write_trial(trial: Trial, path: str | os.PathLike) -> tuple[Path, Path]:
     columns.append(("theta", np.where(np.isfinite(trial.theta), trial.theta, 0.0)))
     if trial.quat is not None:
         columns += [(n, trial.quat[:, i]) for i, n in enumerate(QUAT)]
+    if trial.tag_p is not None:
+        columns += [(n, trial.tag_p[:, i]) for i, n in enumerate(TAG_P)]
     if trial.torque is not None:
         columns += [(n, trial.torque[:, i]) for i, n in enumerate(TORQUE)]
     if trial.tag_visible is not None or not np.all(np.isfinite(trial.theta)):

@@ -72,13 +72,15 @@ def _etas(text: str | None) -> tuple[float, ...]:
 
     if text is None:
         return paper.ETAS
+    from tipdrake.control.safety_envelope import validate_eta
+
+    values = [v for v in text.split(",") if v.strip()]
+    if not values:
+        raise UsageError(f"--etas {text!r}: expected comma-separated numbers")
     try:
-        etas = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise UsageError(f"--etas {text}: expected comma-separated numbers") from None
-    if not etas or not all(0.0 < e < 1.0 for e in etas):
-        raise UsageError(f"--etas {text}: every eta must lie in (0, 1)")
-    return etas
+        return tuple(validate_eta(v.strip(), f"--etas {text}: eta") for v in values)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
 
 
 def run(args: argparse.Namespace) -> int:

@@ -31,13 +31,13 @@ safe blind: it moves away from the object).
   only; the tilt at contact is the mean rest tilt before contact.
 - WRENCH_STALE: the wrench bit-identical for longer than config.stale_wrench_s while in
   contact or pushing: a real, noisy sensor never repeats itself, a frozen stream does.
-- TILT_STALE: theta_age above config.stale_tilt_s while pushing.
+- TILT_STALE: tilt_age above config.stale_tilt_s while pushing.
 - FEEDBACK_STALE: the fingertip position (forward kinematics of the measured joints)
   bit-identical for longer than config.stale_feedback_s while pushing: a pushing arm always
   moves, so no new joint feedback means the robot link is lost (the robot then holds its
   last command, so the limit costs no safety; on hardware the EGM session's own timeout,
   shorter, reports first).
-- BAD_INPUT: a NaN/inf input while armed (theta_star NaN and theta_age +inf are legitimate:
+- BAD_INPUT: a NaN/inf input while armed (theta_star NaN and tilt_age +inf are legitimate:
   no prediction yet, no tilt sample yet). A non-finite phase is a fault in any phase: it is
   what decides whether the rules are armed.
 
@@ -82,7 +82,7 @@ class SafetyConfig:
     slip_distance: float = 0.004  # m, advance along the push beyond what the tilt explains
     slip_filter_s: float = 0.3  # s, time constant of the low-pass on the slip measure
     stale_wrench_s: float = 0.05  # s, bit-identical wrench while in contact or pushing
-    stale_tilt_s: float = 0.25  # s, theta_age limit while pushing
+    stale_tilt_s: float = 0.25  # s, tilt_age limit while pushing
     stale_feedback_s: float = 0.5  # s, bit-identical fingertip position while pushing
 
 
@@ -111,7 +111,7 @@ class SafetyState:
     t_wrench_changed: float = math.nan
     p: tuple = ()  # the last fingertip position seen, to detect lost joint feedback
     t_p_changed: float = math.nan
-    theta_age: float = math.inf  # previous theta_age: a drop marks a fresh tilt sample
+    tilt_age: float = math.inf  # previous tilt_age: a drop marks a fresh tilt sample
     t_contact: float = math.nan  # start of the current contact
     theta_rest: float = math.nan  # mean of the fresh tilt samples before the anchor
     rest_samples: int = 0
@@ -174,11 +174,11 @@ class SafetyRules:
         return self.state.reason
 
     def update(
-        self, t, wrench, theta, theta_age, p_fingertip, theta_star, phase, contact
+        self, t, wrench, theta, tilt_age, p_fingertip, theta_star, phase, contact
     ) -> tuple[FaultCode, str]:
         """Advance by one sample; returns the latched (fault, reason), NONE and "" if none."""
         self.state = self.step(
-            self.state, t, wrench, theta, theta_age, p_fingertip, theta_star, phase, contact
+            self.state, t, wrench, theta, tilt_age, p_fingertip, theta_star, phase, contact
         )
         return self.state.fault, self.state.reason
 
@@ -188,7 +188,7 @@ class SafetyRules:
         t: float,
         wrench,
         theta: float,
-        theta_age: float,
+        tilt_age: float,
         p_fingertip,
         theta_star: float,
         phase: float,
@@ -197,7 +197,7 @@ class SafetyRules:
         """The state after one sample (pure). Once a fault is latched nothing changes.
 
         wrench: (6,) torque then force (sensor frame; only |force| and bit-identity are
-        used); theta: raw tilt (rad); theta_age: s since the last fresh tilt sample;
+        used); theta: raw tilt (rad); tilt_age: s since the last fresh tilt sample;
         p_fingertip: (3,) ball centre in W; theta_star: predicted toppling angle or NaN;
         phase: the controller's phase; contact: 0/1.
         """
@@ -206,10 +206,10 @@ class SafetyRules:
         t = float(t)
         wrench = tuple(float(w) for w in np.asarray(wrench).reshape(6))
         p = np.asarray(p_fingertip, dtype=float).reshape(3)
-        theta, theta_age, theta_star = float(theta), float(theta_age), float(theta_star)
+        theta, tilt_age, theta_star = float(theta), float(tilt_age), float(theta_star)
         phase, contact = float(phase), float(contact)
 
-        bad = _bad_inputs(wrench, theta, theta_age, p, theta_star, phase, contact)
+        bad = _bad_inputs(wrench, theta, tilt_age, p, theta_star, phase, contact)
         phase_i = round(phase) if math.isfinite(phase) else -1
         armed = phase_i in (PUSH_PHASE, RETRACT_PHASE)
         pushing = phase_i == PUSH_PHASE
@@ -217,7 +217,7 @@ class SafetyRules:
         if bad and (armed or not math.isfinite(phase)):
             return self._latch(state, t, FaultCode.BAD_INPUT, "non-finite input: " + ", ".join(bad))
 
-        state = self._track(state, t, wrench, theta, theta_age, p, pushing, armed, in_contact)
+        state = self._track(state, t, wrench, theta, tilt_age, p, pushing, armed, in_contact)
         if not armed or bad:
             return state
         cfg = self.config
@@ -231,12 +231,12 @@ class SafetyRules:
                 f"{'pushing' if pushing else 'in contact'} (limit {cfg.stale_wrench_s:.3f} s): "
                 "the sensor stream is frozen",
             )
-        if pushing and theta_age > cfg.stale_tilt_s:
+        if pushing and tilt_age > cfg.stale_tilt_s:
             return self._latch(
                 state,
                 t,
                 FaultCode.TILT_STALE,
-                f"no fresh tilt sample for {theta_age:.3f} s while pushing "
+                f"no fresh tilt sample for {tilt_age:.3f} s while pushing "
                 f"(limit {cfg.stale_tilt_s:.3f} s): tag lost or camera stalled",
             )
         still_for = t - state.t_p_changed
@@ -267,7 +267,7 @@ class SafetyRules:
         if math.isfinite(theta_star):
             _, z = _xz(self.geometry, p)
             dtheta_dx = 1.0 / max(z, 1e-3)
-            tilt, age = _median_frame(state.frames, t, theta, theta_age)
+            tilt, age = _median_frame(state.frames, t, theta, tilt_age)
             margin = watchdog_margin(theta_star, state.speed, dtheta_dx, cfg.envelope, age)
             if tilt > theta_star - margin:
                 return self._latch(
@@ -289,9 +289,9 @@ class SafetyRules:
             )
         return state
 
-    def _track(self, state, t, wrench, theta, theta_age, p, pushing, armed, in_contact):
+    def _track(self, state, t, wrench, theta, tilt_age, p, pushing, armed, in_contact):
         """Bookkeeping done in every phase: wrench changes, rest tilt, contact anchor, slip."""
-        changes = {"theta_age": theta_age}
+        changes = {"tilt_age": tilt_age}
         if wrench != state.wrench:
             changes.update(wrench=wrench, t_wrench_changed=t)
         position = tuple(p.tolist())
@@ -302,9 +302,9 @@ class SafetyRules:
         elif not math.isfinite(state.t_contact):
             changes["t_contact"] = t
         settled = in_contact and t - changes.get("t_contact", state.t_contact) >= CONTACT_SETTLE_S
-        fresh = math.isfinite(theta) and (theta_age == 0.0 or theta_age < state.theta_age)
+        fresh = math.isfinite(theta) and (tilt_age == 0.0 or tilt_age < state.tilt_age)
         if fresh:
-            changes["frames"] = (*state.frames[-2:], (t - theta_age, theta))
+            changes["frames"] = (*state.frames[-2:], (t - tilt_age, theta))
         anchored = math.isfinite(state.anchor)
         tau = self.config.slip_filter_s
         x, z = _xz(self.geometry, p)
@@ -332,11 +332,11 @@ class SafetyRules:
         return replace(state, fault=code, reason=reason, t_fault=t)
 
 
-def _median_frame(frames: tuple, t: float, theta: float, theta_age: float) -> tuple[float, float]:
+def _median_frame(frames: tuple, t: float, theta: float, tilt_age: float) -> tuple[float, float]:
     """(tilt, age) of the median of the last three fresh frames; the raw sample until there
     are three."""
     if len(frames) < 3:
-        return theta, theta_age
+        return theta, tilt_age
     t_capture, tilt = sorted(frames, key=lambda frame: frame[1])[1]
     return tilt, t - t_capture
 
@@ -355,15 +355,15 @@ def _low_pass(previous: float, value: float, dt: float, tau: float) -> float:
     return previous + alpha * (value - previous)
 
 
-def _bad_inputs(wrench, theta, theta_age, p, theta_star, phase, contact) -> list[str]:
+def _bad_inputs(wrench, theta, tilt_age, p, theta_star, phase, contact) -> list[str]:
     """Names (and values) of the inputs that cannot be trusted."""
     bad = []
     if not all(math.isfinite(w) for w in wrench):
         bad.append(f"ft_sensor.wrench={list(wrench)}")
     if not math.isfinite(theta):
         bad.append(f"theta={theta}")
-    if math.isnan(theta_age) or theta_age < 0:
-        bad.append(f"theta_age={theta_age}")
+    if math.isnan(tilt_age) or tilt_age < 0:
+        bad.append(f"tilt_age={tilt_age}")
     if not np.all(np.isfinite(p)):
         bad.append(f"fingertip.position={p.tolist()}")
     if math.isinf(theta_star):

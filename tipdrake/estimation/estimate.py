@@ -356,6 +356,8 @@ def _run(trial: Trial, settings: EstimatorSettings, out: Estimate) -> None:
     systematic += _prior_sources(trial.meta, geometry, force, len(t))
     if any(w.code == "rotation_centre_moves" for w in out.warnings):
         systematic += _pivot_sources(geometry, force, abs(out.pivot_fit.centre_shift))
+    if any(w.code == "pivot_point" for w in out.warnings):
+        systematic += _pivot_sources(geometry, force, out.pivot_fit.point_error)
     slope = _model_slope(theta, tau, seg)
     systematic.append(_lift_off_source(theta, tau, seg, d, out.max_theta))
     systematic.append(
@@ -682,10 +684,13 @@ def _fit_pivot(
     tf = t_fr[tip_fr]
     x, z, n = (np.interp(tf, t, v) for v in (p_O[:, 0], p_O[:, 2], normal))
     y = th_fr[tip_fr] - tilt.zero_offset
-    quat = quat_rest = None
+    quat = quat_rest = tag_p = None
     if trial.quat is not None and rest.any():
         quat = trial.quat[frames][tip_fr]
         quat_rest = average(trial.quat[frames][rest])
+        if trial.tag_p is not None:
+            tag_p = trial.tag_p[frames][tip_fr]
+    geometry = trial.meta.geometry()
     return fit_pivot(
         y,
         x,
@@ -696,6 +701,9 @@ def _fit_pivot(
         quat,
         quat_rest,
         trial.meta.pivot_axis,
+        tag_p,
+        geometry.pivot_point,
+        geometry.push_direction,
     )
 
 

@@ -12,7 +12,11 @@ declared pivot. Two things in the log test that, independently of the fit:
   (`centre_shift`): a centre that moves while tipping, or a pivot declared too low or high;
 - the logged orientation (quaternion columns), when present: the rotation from rest has an
   axis (compared with the declared one) and a part about the vertical, the yaw, which a
-  rigid body on a fixed edge does not have.
+  rigid body on a fixed edge does not have;
+- the logged tag position (tag_px, tag_py, tag_pz) with the orientation, when present: a
+  body turned by R about a centre c moves a point from p0 to R p0 + (I - R) c, which is
+  linear in (p0, c), so the frames locate the rotation centre in the plane across the axis
+  (`point`), over the whole range and over each half of it (`point_drift`).
 
 Beyond the documented thresholds each gives a warning; a moving rotation centre also makes
 the pivot uncertain by the drift, which estimate.py adds to the interval as a pivot error
@@ -25,13 +29,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tipdrake.vision.quaternion import conjugate, multiply, to_rotvec
+from tipdrake.vision.quaternion import conjugate, multiply, to_matrix, to_rotvec
 
 SHIFT_LIMIT = 0.003  # m: a rotation centre this far from the declared pivot is not it
 DRIFT_SES = 4.0  # ... and only when the standoff drift is this many standard errors
 YAW_LIMIT = np.deg2rad(1.0)  # rad of yaw about the vertical at the top of the range
 AXIS_LIMIT = np.deg2rad(5.0)  # rad between the fitted and the declared rotation axis
 MIN_FRAMES = 10  # tag frames in each half of the range
+POINT_LIMIT = 0.005  # m: a rotation centre this far from the declared pivot is not it
+POINT_SES = 4.0  # ... and only when it is this many standard errors away
 
 
 @dataclass
@@ -55,6 +61,13 @@ class PivotFit:
     yaw: float = float("nan")  # rad, about the vertical at the top of the range
     axis: np.ndarray | None = None  # unit rotation axis from the quaternions (W)
     axis_error: float = float("nan")  # rad, between `axis` and the declared axis
+    # From the tag's logged position: the rotation centre (W; along the axis, the declared
+    # pivot's), its distance from the declared pivot and that distance's standard error,
+    # and how far it moves between the lower and the upper half of the range.
+    point: np.ndarray | None = None
+    point_error: float = float("nan")  # m
+    point_se: float = float("nan")  # m
+    point_drift: float = float("nan")  # m
     warnings: list[EstimateWarning] = field(default_factory=list)
 
     def to_json(self) -> dict:
@@ -70,6 +83,10 @@ class PivotFit:
             "centre_shift": num(self.centre_shift),
             "rms": num(self.rms),
             "yaw": num(self.yaw),
+            "point": None if self.point is None else [float(v) for v in self.point],
+            "point_error": num(self.point_error),
+            "point_se": num(self.point_se),
+            "point_drift": num(self.point_drift),
         }
 
 
@@ -83,10 +100,14 @@ def fit_pivot(
     quat: np.ndarray | None,
     quat_rest: np.ndarray | None,
     declared_axis: np.ndarray,
+    tag_p: np.ndarray | None = None,
+    declared_point: np.ndarray | None = None,
+    push_direction: np.ndarray | None = None,
 ) -> PivotFit:
     """The pivot fit from the tipping frames: tilts y (zeroed at rest, rad) above `cut`,
     the ball centre (x, z) in {O} and the contact force n at their capture times, the
-    fitted contact compliance; and, if logged, the frames' quaternions and the rest's."""
+    fitted contact compliance; and, if logged, the frames' quaternions and the rest's, and
+    the tag's positions (W) with the declared pivot point and push direction."""
     out = PivotFit()
     keep = y >= cut
     y, x, z, n = y[keep], x[keep], z[keep], n[keep]
@@ -119,7 +140,54 @@ def fit_pivot(
                 )
     if quat is not None and quat_rest is not None and len(quat) and keep.any():
         _orientation(out, quat[keep], quat_rest, y, declared_axis)
+        if tag_p is not None and declared_point is not None and push_direction is not None:
+            _rotation_centre(out, quat[keep], quat_rest, tag_p[keep], y, declared_point,
+                             push_direction, cut)  # fmt: skip
     return out
+
+
+def _centre(R: np.ndarray, p: np.ndarray, point: np.ndarray, e: np.ndarray):
+    """Least squares of p_i = R_i p0 + (I - R_i) (point + e (u, w)) over the frames: the
+    centre's offset (u, w) along the columns of e, its covariance and the residual RMS."""
+    eye = np.eye(3)[None]
+    A = np.concatenate([R, (eye - R) @ e], axis=2).reshape(-1, 5)
+    b = (p - np.einsum("nij,j->ni", eye - R, point)).reshape(-1)
+    coef, *_ = np.linalg.lstsq(A, b, rcond=None)
+    resid = b - A @ coef
+    s2 = float(resid @ resid) / max(1, len(b) - 5)
+    cov = np.linalg.pinv(A.T @ A) * s2
+    return coef[3:], cov[3:, 3:]
+
+
+def _rotation_centre(out, quat, quat_rest, tag_p, y, declared_point, push_direction, cut):
+    """Where the body turns about, from the tag's poses: over the whole range and each half."""
+    if len(y) < 2 * MIN_FRAMES:
+        return
+    R = to_matrix(multiply(quat, conjugate(quat_rest)[None, :]))
+    u = np.asarray(push_direction, dtype=float)
+    e = np.column_stack([u, [0.0, 0.0, 1.0]])  # along the push, and up
+    point = np.asarray(declared_point, dtype=float)
+    offset, cov = _centre(R, tag_p, point, e)
+    out.point = point + e @ offset
+    out.point_error = float(np.linalg.norm(offset))
+    grad = offset / max(out.point_error, 1e-12)
+    out.point_se = float(np.sqrt(max(grad @ cov @ grad, 0.0)))
+    mid = 0.5 * (cut + float(np.max(y)))
+    lower = y < mid
+    if min(lower.sum(), (~lower).sum()) >= MIN_FRAMES:
+        low, _ = _centre(R[lower], tag_p[lower], point, e)
+        high, _ = _centre(R[~lower], tag_p[~lower], point, e)
+        out.point_drift = float(np.linalg.norm(high - low))
+    if out.point_error > POINT_LIMIT and out.point_error > POINT_SES * out.point_se:
+        out.warnings.append(
+            EstimateWarning(
+                "pivot_point",
+                f"the tag's poses put the rotation centre {1e3 * out.point_error:.1f} mm "
+                f"(+- {1e3 * out.point_se:.1f}) from the declared pivot (limit "
+                f"{1e3 * POINT_LIMIT:.0f} mm): the declared pivot is not the edge it tips "
+                "about; the interval includes a pivot uncertainty of that size",
+            )
+        )
 
 
 def _orientation(out: PivotFit, quat, quat_rest, y, declared_axis) -> None:

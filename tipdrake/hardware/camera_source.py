@@ -14,7 +14,7 @@ Two ways to read, because live cameras and files behave differently:
 When no usable frame exists (stalled or unplugged camera, end of file) the port carries a
 BLACK image and `frames_missed` counts it: holding the last picture would show a tag that
 looks current to TagTilt, while a black frame makes it report the tag not visible and lets
-theta_age grow, which is what the safety monitor watches.
+tilt_age grow, which is what the safety monitor watches.
 """
 
 from __future__ import annotations

@@ -484,7 +484,7 @@ class _Watchdog:
                 self._approach_start = t
             tilt_context = td.tilt.GetMyContextFromRoot(context)
             visible = td.tilt.GetOutputPort("tag_visible").Eval(tilt_context)[0] > 0.5
-            age = td.tilt.GetOutputPort("theta_age").Eval(tilt_context)[0]
+            age = td.tilt.GetOutputPort("tilt_age").Eval(tilt_context)[0]
             limit = self._hw.safety.stale_tilt_s
             if visible and age <= limit:
                 self._approach_checked = True

@@ -4,7 +4,7 @@ The experiment needs the object's tilt about its pivot axis at the camera rate. 
 rig it may come from a separate process (a vision pipeline on another PC, a motion-capture
 system) or, in a loopback dry run, from the simulated rig (`tipdrake egm-sim --tilt-port`).
 That process sends one small datagram per frame; `UdpTiltSource` turns the stream into the
-ports TagTilt and TruthTilt have (`theta`, `tag_visible`, `theta_age`), so nothing above it
+ports TagTilt and TruthTilt have (`theta`, `tag_visible`, `tilt_age`), so nothing above it
 can tell where the tilt came from.
 
 Wire format "tipdrake-tilt/1": one 32-byte big-endian datagram per frame
@@ -23,7 +23,7 @@ SI units on the wire (this is our protocol, not a vendor's). The receiver's noti
 frame's age is age_us plus the time since arrival, measured with its own clock: the two
 machines' clocks are never compared. A frame with the visible flag clear says "I looked and
 did not see the tag" (its theta is ignored), which is different from silence: both make
-theta_age grow, and the safety monitor acts on that age.
+tilt_age grow, and the safety monitor acts on that age.
 
 Sections: pure encode/decode (no sockets), the sender, the receiver thread, the LeafSystem.
 No `from __future__ import annotations`: pydrake's yaml loader needs UdpTiltConfig's real
@@ -240,10 +240,10 @@ _THETA, _VISIBLE, _T_GOOD, _SEQ = range(4)
 
 
 class UdpTiltSource(LeafSystem):
-    """outputs `theta` (rad), `tag_visible` (1/0), `theta_age` (s): as TagTilt/TruthTilt.
+    """outputs `theta` (rad), `tag_visible` (1/0), `tilt_age` (s): as TagTilt/TruthTilt.
 
     Every `period_s` it takes the receiver's newest frame if it is a new one. theta holds the
-    last visible value (0 before any); tag_visible is that of the newest frame; theta_age is
+    last visible value (0 before any); tag_visible is that of the newest frame; tilt_age is
     the context time since the last visible frame was captured (its age on arrival is
     subtracted), growing continuously between samples, +inf before the first. The context
     clock is taken as the wall clock, which holds in a real-time run: this system is for
@@ -265,7 +265,7 @@ class UdpTiltSource(LeafSystem):
         self.DeclareVectorOutputPort("theta", BasicVector(1), self._calc(_THETA), state)
         self.DeclareVectorOutputPort("tag_visible", BasicVector(1), self._calc(_VISIBLE), state)
         self.DeclareVectorOutputPort(
-            "theta_age", BasicVector(1), self._calc_age, state | {self.time_ticket()}
+            "tilt_age", BasicVector(1), self._calc_age, state | {self.time_ticket()}
         )
 
     @property

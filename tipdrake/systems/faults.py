@@ -105,7 +105,7 @@ class WrenchFault(_FaultSystem):
 
 
 class TiltFault(_FaultSystem):
-    """theta, tag_visible and theta_age passed through, or, while `fault` is active, the
+    """theta, tag_visible and tilt_age passed through, or, while `fault` is active, the
     last frame held with its age growing: TAG_DROPOUT reports the tag not visible,
     CAMERA_STALL keeps reporting the stale frame as visible (a stalled camera says nothing)."""
 
@@ -115,13 +115,13 @@ class TiltFault(_FaultSystem):
         super().__init__(fault, period_s)
         self._theta = self.DeclareVectorInputPort("theta", 1)
         self._visible = self.DeclareVectorInputPort("tag_visible", 1)
-        self._age = self.DeclareVectorInputPort("theta_age", 1)
+        self._age = self.DeclareVectorInputPort("tilt_age", 1)
         # held theta, visible, and the time of the held frame's capture
         self._held = self.DeclareDiscreteState([0.0, 0.0, 0.0])
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         ports = (self._theta, self._visible, self._age)
         prerequisites = {p.ticket() for p in ports} | {self.xd_ticket(), self.time_ticket()}
-        for k, name in enumerate(("theta", "tag_visible", "theta_age")):
+        for k, name in enumerate(("theta", "tag_visible", "tilt_age")):
             self.DeclareVectorOutputPort(
                 name, 1, lambda c, o, k=k: o.SetAtIndex(0, self._value(c)[k]), prerequisites
             )

@@ -60,7 +60,7 @@ class OnlineTipEstimator(LeafSystem):
         self._theta = self.DeclareVectorInputPort("theta", 1)
         self._visible = self.DeclareVectorInputPort("tag_visible", 1)
         # Optional: the tilt's age (camera latency included), logged for the fit.
-        self._theta_age = self.DeclareVectorInputPort("theta_age", 1)
+        self._tilt_age = self.DeclareVectorInputPort("tilt_age", 1)
         # The controller's phase: nothing is recorded before its tare is over (an untared
         # reading is not a force on the object).
         self._phase = self.DeclareVectorInputPort("phase", 1)
@@ -104,7 +104,7 @@ class OnlineTipEstimator(LeafSystem):
             self._p.Eval(context),
             float(self._theta.Eval(context)[0]),
             bool(self._visible.Eval(context)[0] > 0.5),
-            float(self._theta_age.Eval(context)[0]) if self._theta_age.HasValue(context) else 0.0,
+            float(self._tilt_age.Eval(context)[0]) if self._tilt_age.HasValue(context) else 0.0,
         )
         if self._lag:
             held: list = state.get_mutable_abstract_state(self._held).get_mutable_value()

@@ -6,7 +6,7 @@ state, so cloned or reset contexts (Simulator restarts, Monte Carlo runs) start 
 own memory instead of sharing one.
 
 Inputs (vector): `ft_sensor.wrench` (6, torque then force, sensor frame, tared), `theta` (1,
-raw tilt, rad), `theta_age` (1, s since the last fresh tilt sample; 0 for a truth source),
+raw tilt, rad), `tilt_age` (1, s since the last fresh tilt sample; 0 for a truth source),
 `fingertip.position` (3, ball centre in W), `theta_star` (1, predicted toppling angle, NaN
 before a prediction), `phase` (1, PushRetractController's), `contact` (1, 0/1).
 Outputs: `abort` (1, latched 0/1), `fault_code` (1, FaultCode value, 0 = none),
@@ -45,7 +45,7 @@ class SafetyMonitor(LeafSystem):
         self._rules = SafetyRules(config, geometry, push_direction)
         self._wrench = self.DeclareVectorInputPort("ft_sensor.wrench", 6)
         self._theta = self.DeclareVectorInputPort("theta", 1)
-        self._theta_age = self.DeclareVectorInputPort("theta_age", 1)
+        self._tilt_age = self.DeclareVectorInputPort("tilt_age", 1)
         self._fingertip = self.DeclareVectorInputPort("fingertip.position", 3)
         self._theta_star = self.DeclareVectorInputPort("theta_star", 1)
         self._phase = self.DeclareVectorInputPort("phase", 1)
@@ -78,7 +78,7 @@ class SafetyMonitor(LeafSystem):
             context.get_time(),
             self._wrench.Eval(context),
             self._theta.Eval(context)[0],
-            self._theta_age.Eval(context)[0],
+            self._tilt_age.Eval(context)[0],
             self._fingertip.Eval(context),
             self._theta_star.Eval(context)[0],
             self._phase.Eval(context)[0],

@@ -9,7 +9,7 @@ Outputs, all sampled (they change only at camera frames, except the age):
   theta        (1) rad, tilt about the pivot axis; the last accepted value while the tag is
                    not visible (held only so downstream arithmetic stays finite), 0 before any.
   tag_visible  (1) 1.0 if the latest frame gave an accepted measurement, else 0.0.
-  theta_age    (1) s since the last accepted frame, growing continuously with time between
+  tilt_age    (1) s since the last accepted frame, growing continuously with time between
                    frames; +inf before the first one. A safety monitor retracts when it
                    exceeds its tolerance: this is how dropped frames and a tag leaving the
                    view reach it.
@@ -20,7 +20,7 @@ Outputs, all sampled (they change only at camera frames, except the age):
 Optional input `{camera}.image_time` (1, s; declared with image_time_input=True): the
 capture time of the image on the image port (the simulated camera0 exports it). When
 connected, each frame is stamped with its capture time instead of TagTilt's tick, so
-theta_age includes the camera's latency (the safety monitor's stale check sees the real
+tilt_age includes the camera's latency (the safety monitor's stale check sees the real
 age), and a frame already processed is not processed again. Without it (the hardware
 camera source) the frame is stamped with the tick time.
 """
@@ -128,7 +128,7 @@ class TagTilt(LeafSystem):
             "tag_visible", BasicVector(1), self._calc_visible, state_ticket
         )
         self.DeclareVectorOutputPort(
-            "theta_age", BasicVector(1), self._calc_age, state_ticket | {self.time_ticket()}
+            "tilt_age", BasicVector(1), self._calc_age, state_ticket | {self.time_ticket()}
         )
         self.DeclareVectorOutputPort("tag_rotvec", BasicVector(3), self._calc_rotvec, state_ticket)
 

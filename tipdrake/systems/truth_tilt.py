@@ -20,7 +20,7 @@ from tipdrake.noise import TiltNoiseConfig
 
 
 class TruthTilt(LeafSystem):
-    """in `object.pose` (abstract RigidTransform); out `theta`, `tag_visible`, `theta_age`
+    """in `object.pose` (abstract RigidTransform); out `theta`, `tag_visible`, `tilt_age`
     (same names as TagTilt) and `theta_true` (noiseless, for ground truth only)."""
 
     def __init__(self, axis_W: np.ndarray, noise: TiltNoiseConfig, seed: int = 0):
@@ -38,7 +38,7 @@ class TruthTilt(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / noise.rate_hz, 0.0, self._frame)
         self.DeclareVectorOutputPort("theta", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[0]))
         self.DeclareVectorOutputPort("tag_visible", 1, lambda c, o: o.SetAtIndex(0, self._x(c)[1]))
-        self.DeclareVectorOutputPort("theta_age", 1, self._calc_age)
+        self.DeclareVectorOutputPort("tilt_age", 1, self._calc_age)
         self.DeclareVectorOutputPort("theta_true", 1, self._calc_true)
 
     def _x(self, context) -> np.ndarray:
