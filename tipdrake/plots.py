@@ -90,6 +90,18 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
     if np.isfinite(est.lift_off_tilt):
         cut = np.rad2deg(est.lift_off_tilt)
         ax.axvline(cut, color="0.4", ls=":", lw=1, label=f"fitted from {cut:.2f}° (lift-off)")
+    lines = warning_lines(est)
+    if lines:
+        ax.text(
+            0.02,
+            0.02,
+            "\n".join(lines),
+            transform=ax.transAxes,
+            fontsize=7,
+            va="bottom",
+            color="tab:red",
+            bbox={"facecolor": "white", "edgecolor": "tab:red", "alpha": 0.85},
+        )
     ax.axhline(0, color="0.5", lw=0.6)
     ax.set_xlabel("tilt θ (deg)")
     ax.set_ylabel("torque about the pivot (N m)")
@@ -121,6 +133,16 @@ def plot_fit(est: Estimate, path: str | os.PathLike, title: str = "", gravity: f
     ax_t.grid(alpha=0.3)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def warning_lines(est: Estimate, width: int = 80) -> list[str]:
+    """The estimate's warnings as the fit plot shows them: the code and the message's first
+    clause (up to its colon), cut to `width` characters."""
+    lines = []
+    for w in est.warnings:
+        text = f"warning {w.code}: {w.message.split(':')[0]}"
+        lines.append(text if len(text) <= width else text[: width - 1] + "…")
+    return lines
 
 
 def _fit_label(est: Estimate, name: str, r) -> str:
