@@ -184,3 +184,40 @@ def test_a_force_model_from_one_tilt_is_not_valid():
         est.add_sample(t, 0.9 * (1.0 - (tilt - 1.24) / 20.0) * u, p, math.radians(tilt), True)
         t += 0.002
     assert est.model()[2]
+
+
+def _theta_star_at_trigger(obj, cfg: SyntheticConfig, seed: int) -> float:
+    """The online model's theta* when the retract fires, fed the trial sample by sample."""
+    trial = make_trial(obj, cfg, seed=seed)
+    est = OnlineEstimator(trial.meta.geometry(), OnlineConfig(eta=cfg.eta), trial.meta)
+    for i in range(len(trial)):
+        theta = trial.theta[i]
+        est.add_sample(
+            trial.t[i], trial.force[i], trial.p[i], theta if np.isfinite(theta) else 0.0,
+            bool(trial.fresh[i]),
+        )  # fmt: skip
+        if est.retract:
+            return est.theta_star()
+    raise AssertionError("the retract never fired")
+
+
+@pytest.mark.slow
+def test_lift_off_does_not_fool_the_theta_star_prediction():
+    """A base that bears 3 mm inside its edge until 2.5 deg (a real rig's, real-rig.md)
+    bends the torque of the model's lowest samples; at the small eta where the watchdog
+    matters, the prediction the watchdog works with when the retract fires stays within
+    the envelope's allowance for it (2 SDs of 1 %) of the rigid base's, and not over theta*
+    by more than 4 % (paper objects, three seeds each)."""
+    objects = [
+        SyntheticObject(name="box"),
+        SyntheticObject(0.219, 0.098, 0.0436, 0.09, 0.18, name="heart"),
+        SyntheticObject(0.336, 0.09656, 0.0261, 0.05, 0.173, name="flashlight"),
+        SyntheticObject(5.04, 0.232, 0.06107, 0.12, 0.475, name="monitor"),
+    ]
+    lifted = dict(lift_off_inset=0.003, lift_off_tilt=math.radians(2.5))
+    for obj in objects:
+        for seed in range(3):
+            rigid = _theta_star_at_trigger(obj, SyntheticConfig(eta=0.1), seed)
+            lift = _theta_star_at_trigger(obj, SyntheticConfig(eta=0.1, **lifted), seed)
+            assert (lift - obj.theta_star) / obj.theta_star < 0.04, (obj.name, seed)
+            assert (lift - rigid) / obj.theta_star < 0.02, (obj.name, seed)

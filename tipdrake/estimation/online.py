@@ -18,7 +18,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from tipdrake.control.safety_envelope import MAX_ETA_FLOOR, EnvelopeConfig, eta_floor
-from tipdrake.estimation.estimate import Estimate, EstimatorSettings, estimate
+from tipdrake.estimation.estimate import LIFT_OFF_CLEAR, Estimate, EstimatorSettings, estimate
 from tipdrake.mechanics import PivotGeometry
 from tipdrake.trial import Trial, TrialMeta
 
@@ -60,6 +60,14 @@ class OnlineConfig:
     # the tilt's call (0.4-0.7 deg) on, 50 samples there predicted a toppling angle of 1.3
     # deg in 2 of 80 noisy heart runs at eta 0.65, and the watchdog refused them.
     min_model_tilt: float = EstimatorSettings().min_fit_tilt
+    # rad: a second model is fitted from this tilt on, where a real base has lifted clear of
+    # the table (estimate.LIFT_OFF_CLEAR), and takes over once it is valid itself: a base
+    # still bearing inside its edge lowers the first model's lower samples and makes it
+    # predict theta* long, which would leave the watchdog too late.
+    clear_model_tilt: float = LIFT_OFF_CLEAR
+    # rad: ... once its tilts spread this much (their SD): over a shorter spread the second
+    # model's noise would cost more than the first's lift-off bias.
+    clear_model_tilt_sd: float = math.radians(1.0)
     # s, the low-pass of each of the two differences that take the fingertip's acceleration
     # from its positions. With the log's tool_mass, the tool's inertial force m_tool a is
     # removed from what the trigger and the model see, as the offline fit removes it: the
@@ -137,6 +145,8 @@ class OnlineEstimator:
         # Normal equations of tau = a cos(th) - b sin(th): sums of cc, cs, ss, c tau, s tau.
         self._ne = [0.0] * 5
         self._n_model = 0
+        self._ne_clear = [0.0] * 5  # the same from clear_model_tilt on
+        self._n_clear = 0
         self.theta = 0.0
         self.last_fit: Estimate | None = None
         # Force bias left after the tare, averaged while out of contact before the push and
@@ -244,13 +254,16 @@ class OnlineEstimator:
             self.tipping = True
         if self.tipping and not self.retract and tag_visible and theta >= c.min_model_tilt:
             cs, sn = math.cos(theta), math.sin(theta)
+            terms = (cs * cs, cs * sn, sn * sn, cs * self.torque, sn * self.torque)
             ne = self._ne
-            ne[0] += cs * cs
-            ne[1] += cs * sn
-            ne[2] += sn * sn
-            ne[3] += cs * self.torque
-            ne[4] += sn * self.torque
+            for k in range(5):
+                ne[k] += terms[k]
             self._n_model += 1
+            if theta >= c.clear_model_tilt:
+                ne = self._ne_clear
+                for k in range(5):
+                    ne[k] += terms[k]
+                self._n_clear += 1
         if self.retract:
             return
         if self.tipping and c.envelope is not None:
@@ -324,11 +337,16 @@ class OnlineEstimator:
         return self.eta_applied * self.f_max
 
     def model(self) -> tuple[float, float, bool]:
-        """(a, b, valid) of tau = a cos(theta) - b sin(theta) from the tipping samples."""
-        s_cc, s_cs, s_ss, s_ct, s_st = self._ne
+        """(a, b, valid) of tau = a cos(theta) - b sin(theta) from the tipping samples: those
+        from clear_model_tilt on once they make a valid model, else all from min_model_tilt."""
+        c = self.config
+        clear = self._solve(self._ne_clear, self._n_clear, c.clear_model_tilt_sd)
+        return clear if clear[2] else self._solve(self._ne, self._n_model, c.model_min_tilt_sd)
+
+    def _solve(self, sums: list[float], n: int, min_tilt_sd: float) -> tuple[float, float, bool]:
+        s_cc, s_cs, s_ss, s_ct, s_st = sums
         det = s_cc * s_ss - s_cs * s_cs
-        n, c = self._n_model, self.config
-        if n < c.model_min_samples or det < (n * c.model_min_tilt_sd) ** 2:
+        if n < self.config.model_min_samples or det < (n * min_tilt_sd) ** 2:
             return math.nan, math.nan, False
         # [cc -cs; cs -ss] [a b]^T = [ct st]^T  (rows: sum c*(a c - b s), sum s*(a c - b s))
         a = (s_ct * s_ss - s_cs * s_st) / det
