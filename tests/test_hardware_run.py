@@ -28,6 +28,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from tipdrake.cli import main
+from tipdrake.closed_loop import trial_meta
 from tipdrake.hardware.egm_emulator import EgmEmulatorConfig, EgmFaultInjection, EgmRobotEmulator
 from tipdrake.hardware.netft_emulator import NetFtEmulator, NetFtEmulatorConfig
 from tipdrake.hardware.run import LoadHardwareScenario
@@ -42,7 +43,7 @@ from tipdrake.hardware.udp_tilt import (
     encode_tilt,
 )
 from tipdrake.objects import models_dir
-from tipdrake.station import LoadScenario, Scenario
+from tipdrake.station import GetTippingSetup, GetToolMass, LoadScenario, ResolveScenario, Scenario
 
 HARDWARE_YAML = models_dir() / "scenarios" / "hardware.yaml"
 REPO = Path(__file__).resolve().parents[1]
@@ -216,6 +217,10 @@ def test_bad_input_names_the_field_and_leaves_no_output_directory(tmp_path, caps
     path.write_text(text.replace("max_step_rad: 0.004", "max_step_rad: 0.004\n    cycle_s: 0"))
     assert main(["run", "--scenario", str(path), "--out", str(out)]) == 2
     assert "hardware.egm.cycle_s must be > 0, got 0.0" in capsys.readouterr().err
+    assert not out.exists()
+    path.write_text(text + "\ntool_mass: -0.3\n")
+    assert main(["run", "--scenario", str(path), "--out", str(out)]) == 2
+    assert "tool_mass -0.3: must be a positive mass (kg)" in capsys.readouterr().err
     assert not out.exists()
 
 
@@ -399,3 +404,13 @@ def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, c
     # (docs/performance.md gives the unloaded spread), hence 3 %.
     assert got["mass"] == pytest.approx(expected.mass, rel=0.03)
     assert got["z_c"] == pytest.approx(expected.z_c, rel=0.03)
+
+
+def test_the_rig_declares_its_own_tool_mass(tmp_path):
+    """The sidecar's tool_mass is the rig's when its scenario states one, else the model's."""
+    egm, netft, tilt = _free_udp_ports(3)
+    for extra, expected in (("", GetToolMass()), ("\ntool_mass: 0.35\n", 0.35)):
+        hw = LoadHardwareScenario(str(_hardware_yaml(tmp_path, egm, netft, tilt, extra)))
+        setup = GetTippingSetup(ResolveScenario(hw.setup))
+        meta = trial_meta(setup, hw.eta, None, hw.tool_mass)
+        assert meta.tool_mass == pytest.approx(expected) and meta.truth is None

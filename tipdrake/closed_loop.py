@@ -81,16 +81,23 @@ def loop_json(online: Estimate | None, fault: str) -> dict:
     return out
 
 
-def trial_meta(setup, eta: float) -> TrialMeta:
-    """The log's sidecar for a simulated object: its declared pivot, planar CoM and truth."""
+_FROM_MODEL = object()  # trial_meta's default: the truth of the object's model
+
+
+def trial_meta(setup, eta: float, truth=_FROM_MODEL, tool_mass: float | None = None) -> TrialMeta:
+    """The log's sidecar: the setup's declared pivot and planar CoM, and the truth, which is
+    the object model's in simulation and on a real rig what the caller measured otherwise
+    ({"mass", "z_c"}, or None). tool_mass: the tool the F/T reads (None: the tool model's)."""
+    if truth is _FROM_MODEL:
+        truth = {"mass": float(setup.mass), "z_c": float(setup.z_c)}
     return TrialMeta(
         pivot_point=np.asarray(setup.pivot_point_W, dtype=float),
         pivot_axis=np.asarray(setup.pivot_axis_W, dtype=float),
         com_xy=np.asarray(setup.com_xy_W, dtype=float),
         eta=eta,
         object=setup.name,
-        truth={"mass": float(setup.mass), "z_c": float(setup.z_c)},
-        tool_mass=GetToolMass(),
+        truth=truth,
+        tool_mass=GetToolMass() if tool_mass is None else tool_mass,
     )
 
 

@@ -56,3 +56,4 @@ q0_tolerance: 0.017453292519943295   # 1 deg
 ft_stale_s: 0.1
 max_trial_s: 120.0
 # truth: {mass: 0.658, z_c: 0.14624}   # only if measured some other way: adds rel_error
+# tool_mass: 0.321   # kg beyond the F/T's measuring point; default the tool model's

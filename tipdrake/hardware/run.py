@@ -49,6 +49,7 @@ from tipdrake.closed_loop import (
     check_feasibility,
     collect_outcome,
     loop_json,
+    trial_meta,
 )
 from tipdrake.control.push_logic import Phase
 from tipdrake.control.safety_envelope import validate_eta
@@ -67,7 +68,6 @@ from tipdrake.hardware.udp_tilt import UdpTiltConfig, UdpTiltReceiver, UdpTiltSo
 from tipdrake.objects import TAG_ID, TAG_SIZE
 from tipdrake.station import (
     GetTippingSetup,
-    GetToolMass,
     MakeStation,
     ResolveScenario,
     Scenario,
@@ -120,6 +120,9 @@ class HardwareScenario:
     ft_stale_s: float = 0.1  # s: a stale Net F/T stream this long stops the run
     max_trial_s: float = 120.0  # s of diagram time
     truth: KnownTruth | None = None
+    # kg, the mass the F/T reads beyond its measuring point (tool, adapter, ball); None: the
+    # tool model's (models/irb120/tool.sdf). The estimator removes its inertial force.
+    tool_mass: float | None = None
     # Diagram seconds per wall second. 1 on the real arm (anything else is refused unless
     # EGM is on loopback): a busy test machine runs `egm-sim --time-scale 0.5` and this 0.5.
     time_scale: float = 1.0
@@ -173,6 +176,8 @@ def _validate(hw: HardwareScenario) -> None:
         validate_eta(hw.eta, "eta")
     except ValueError as e:
         raise UsageError(str(e)) from None
+    if hw.tool_mass is not None and not (math.isfinite(hw.tool_mass) and hw.tool_mass > 0):
+        raise UsageError(f"tool_mass {hw.tool_mass}: must be a positive mass (kg)")
     if hw.controller not in ("mpc", "constant"):
         raise UsageError(f"controller {hw.controller!r}: use mpc or constant")
     if not 0.0 < hw.time_scale <= 1.0:
@@ -215,15 +220,8 @@ def BuildHardwareTrialDiagram(hw: HardwareScenario) -> HardwareTrialDiagram:
         scenario.ft_sensor, rate_hz=1.0 / hw.hardware.ft_period_s
     )
     setup = GetTippingSetup(scenario)
-    meta = TrialMeta(
-        pivot_point=np.asarray(setup.pivot_point_W, dtype=float),
-        pivot_axis=np.asarray(setup.pivot_axis_W, dtype=float),
-        com_xy=np.asarray(setup.com_xy_W, dtype=float),
-        eta=hw.eta,
-        object=setup.name,
-        truth=None if hw.truth is None else {"mass": hw.truth.mass, "z_c": hw.truth.z_c},
-        tool_mass=GetToolMass(),  # the rig's tool model (models/irb120/tool.sdf)
-    )
+    truth = None if hw.truth is None else {"mass": hw.truth.mass, "z_c": hw.truth.z_c}
+    meta = trial_meta(setup, hw.eta, truth, hw.tool_mass)
     builder = DiagramBuilder()
     close_tilt, tilt = _make_tilt(builder, hw, setup)
     try:
