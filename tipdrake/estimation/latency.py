@@ -99,7 +99,7 @@ def calibrate_latency(
     priors = {"arm": (arm_prior[0], (tag_noise / arm_prior[1]) ** 2)}
     priors["scale"] = (0.0, (tag_noise / TAG_SCALE_SD) ** 2)
     terms = [(), ("scale",)] + ([("arm",), ("arm", "scale")] if push_grid is not None else [])
-    models = [_model(t, priors) for t in terms]
+    models = _Models.of(terms, priors, len(curves) + 1)  # design: the curves and the zero
     # Every lag tried is evaluated once for all models (one interpolation, a solve per
     # model): the coarse pass, then each model's fine search around its best, which
     # mostly share their lags.
@@ -115,13 +115,13 @@ def calibrate_latency(
     table = np.array([evaluate(lag)[0] for lag in coarse])
     fits = [
         _refine(evaluate, coarse[int(np.argmin(table[:, k]))], k, max_latency_s)
-        for k in range(len(models))
+        for k in range(len(terms))
     ]
     # A term costs the latency precision where the tag has nothing for it to correct: each
     # is kept when it explains what chance would not (a chi-square of one degree of freedom
     # at p = 0.05, in units of the fullest model's residual variance).
     s2 = fits[-1][2] / max(fits[-1][3], 1)
-    cost = [fit[2] + TERM_CHI2 * s2 * m.terms for fit, m in zip(fits, models, strict=True)]
+    cost = [fit[2] + TERM_CHI2 * s2 * n for fit, n in zip(fits, models.terms, strict=True)]
     k = int(np.argmin(cost))
     lag, se = fits[k][:2]
     return LatencyEstimate(float(lag), se, int(len(tf)))
@@ -158,22 +158,29 @@ def _refine(
 
 
 @dataclass(frozen=True)
-class _Model:
-    """A linear model of the tag's misfit: which columns of the design [standoff,
-    compliance, zero, scale, arm] it fits, and the ridges (mean, weight) on them."""
+class _Models:
+    """Linear models of the tag's misfit, stacked: which columns of the design [standoff,
+    compliance, zero, scale, arm] each fits (`mask`), the ridges (mean, weight) on them, and
+    how many optional terms (scale, arm) each adds."""
 
-    cols: np.ndarray
-    mean: np.ndarray
-    weight: np.ndarray
-    terms: int  # optional terms (scale, arm) it adds
+    mask: np.ndarray  # (M, K) bool
+    mean: np.ndarray  # (M, K)
+    weight: np.ndarray  # (M, K)
+    terms: np.ndarray  # (M,) int
 
-
-def _model(terms: tuple[str, ...], priors: dict[str, tuple[float, float]]) -> _Model:
-    column = {"scale": 3, "arm": 4}
-    cols = np.array([0, 1, 2] + [column[t] for t in terms])
-    mean = np.array([0.0, 0.0, 0.0] + [priors[t][0] for t in terms])
-    weight = np.array([0.0, 0.0, 0.0] + [priors[t][1] for t in terms])
-    return _Model(cols, mean, weight, len(terms))
+    @classmethod
+    def of(
+        cls, terms: list[tuple[str, ...]], priors: dict[str, tuple[float, float]], k: int
+    ) -> _Models:
+        column = {"scale": 3, "arm": 4}
+        mask = np.zeros((len(terms), k), bool)
+        mean, weight = np.zeros((len(terms), k)), np.zeros((len(terms), k))
+        mask[:, :3] = True
+        for i, names in enumerate(terms):
+            for name in names:
+                mask[i, column[name]] = True
+                mean[i, column[name]], weight[i, column[name]] = priors[name]
+        return cls(mask, mean, weight, np.array([len(t) for t in terms]))
 
 
 def _misfit(
@@ -181,7 +188,7 @@ def _misfit(
     y: np.ndarray,
     t_grid: np.ndarray,
     curves: np.ndarray,
-    models: list[_Model],
+    models: _Models,
 ) -> tuple[list[float], list[int]]:
     """Residual sums of squares of the tag against the kinematic tilt at the capture times,
     and their degrees of freedom, per model: the standoff, compliance and zero corrections
@@ -198,16 +205,24 @@ def _misfit(
     v = curves[:, j - 1]
     v += (curves[:, j] - v) * w
     r = y - v[0]
-    # One Gram matrix of every column serves all models: each solves its own sub-block.
+    # One Gram matrix of every column serves all models, each solving its own sub-block:
+    # stacked, the absent columns an identity block, in one batched solve (a loop of small
+    # solves costs more in numpy's per-call overhead than the arithmetic).
     A = np.vstack([v[1:3], np.ones_like(w), v[0], v[3:]])
     G, b, rr = A @ A.T, A @ r, float(r @ r)
-    rss, dof = [], []
-    for m in models:
-        Gs = G[m.cols][:, m.cols]
-        bs = b[m.cols]
-        x = np.linalg.solve(Gs + np.diag(m.weight + 1e-12), bs + m.weight * m.mean)
-        # |r - A x|^2 from the Gram matrix, plus the ridges' penalty.
-        dx = x - m.mean
-        rss.append(rr - 2.0 * float(x @ bs) + float(x @ Gs @ x) + float(m.weight @ (dx * dx)))
-        dof.append(len(r) - len(m.cols))
-    return rss, dof
+    mask = models.mask
+    Gm = np.where(mask[:, :, None] & mask[:, None, :], G, 0.0)
+    ridge = np.where(mask, models.weight + 1e-12, 1.0)
+    bm = np.where(mask, b, 0.0)
+    lhs = Gm + ridge[:, :, None] * np.eye(len(b))
+    x = np.linalg.solve(lhs, (bm + models.weight * models.mean)[:, :, None])[:, :, 0]
+    # |r - A x|^2 from the Gram matrix, plus the ridges' penalty.
+    dx = np.where(mask, x - models.mean, 0.0)
+    rss = (
+        rr
+        - 2.0 * np.einsum("mk,mk->m", x, bm)
+        + np.einsum("mk,mkl,ml->m", x, Gm, x)
+        + np.einsum("mk,mk->m", models.weight, dx * dx)
+    )
+    dof = len(r) - mask.sum(axis=1)
+    return rss.tolist(), dof.tolist()
