@@ -28,7 +28,7 @@ import numpy as np
 from tipdrake.estimation.tilt import TAG_SCALE_SD
 
 MAX_LATENCY_S = 0.25  # s: a longer latency than any camera pipeline on a real rig shows
-COARSE_STEP_S = 0.01  # s, the first pass over [0, MAX_LATENCY_S]
+COARSE_STEP_S = 0.02  # s, the first pass over [0, MAX_LATENCY_S]
 FINE_STEP_S = 0.002  # s, the second, around the first's best
 TERM_CHI2 = 3.84  # chi-square, 1 degree of freedom, p = 0.05
 
@@ -140,7 +140,8 @@ def _refine(
         rss, dof = evaluate(lag)
         return rss[model], dof[model]
 
-    lags = best + FINE_STEP_S * np.arange(-5, 6)
+    half = round(0.5 * COARSE_STEP_S / FINE_STEP_S)  # the fine grid spans the coarse step
+    lags = best + FINE_STEP_S * np.arange(-half, half + 1)
     lags = lags[(lags >= 0.0) & (lags <= max_latency_s)]
     rss = np.array([misfit(lag)[0] for lag in lags])
     i = int(np.argmin(rss))
