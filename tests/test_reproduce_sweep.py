@@ -76,8 +76,8 @@ def test_progress_bar_plain_lines_and_tty_redraw():
         (["--jobs", "0"], "--jobs 0"),
         (["--seeds", "0"], "--seeds 0"),
         (["--objects", "box,teapot"], "teapot"),
-        (["--etas", "0.1,1.5"], "(0, 1)"),
-        (["--etas", "a"], "numbers"),
+        (["--etas", "0.1,1.5"], "eta '1.5': must be between 0 and 1"),
+        (["--etas", "a"], "eta 'a': not a number"),
     ],
 )
 def test_cli_rejects_bad_input(argv, message, capsys, tmp_path):
