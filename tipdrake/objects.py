@@ -10,6 +10,7 @@ The catalogue imports no Drake; `derive_tipping_setup` parses the model with pyd
 
 from __future__ import annotations
 
+import functools
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -237,7 +238,20 @@ class ObjectModelGeometry:
 
 
 def load_object_geometry(sdf_path: Path) -> ObjectModelGeometry:
-    """Parse one object model: its single body's mass, CoM and collision shapes in O."""
+    """Parse one object model: its single body's mass, CoM and collision shapes in O.
+
+    A parse is kept per file version (path, size, modification time) and shared, read-only:
+    planning and building a trial ask for the same model many times, and each parse costs
+    tens of milliseconds.
+    """
+    path = Path(sdf_path).resolve()
+    stat = path.stat()
+    return _parse_object_geometry(path, stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=32)
+def _parse_object_geometry(sdf_path: Path, size: int, mtime_ns: int) -> ObjectModelGeometry:
+    # size and mtime_ns only key the cache: an edited file is parsed again.
     from pydrake.geometry import SceneGraph
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
@@ -261,8 +275,9 @@ def load_object_geometry(sdf_path: Path) -> ObjectModelGeometry:
         shapes.append((inspector.GetShape(geometry_id), X_OB @ X_BG))
     if not shapes:
         raise UsageError(f"{sdf_path}: the object has no collision geometry to stand on")
-    p_OCm = X_OB.multiply(body.default_com())
-    return ObjectModelGeometry(float(body.default_mass()), np.asarray(p_OCm), shapes)
+    p_OCm = np.array(X_OB.multiply(body.default_com()))
+    p_OCm.flags.writeable = False
+    return ObjectModelGeometry(float(body.default_mass()), p_OCm, shapes)
 
 
 def resting_offset_z(geometry: ObjectModelGeometry) -> float:

@@ -1,0 +1,155 @@
+"""The IRB120 with its wrist F/T sensor and ball finger: the arm-only plant, and IK for push
+poses.
+
+Controllers do their kinematics on MakeArmPlant from measured joints, never on the simulated
+scene's state, so the same code runs on the real arm.
+"""
+
+import functools
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    MultibodyPlant,
+)
+from pydrake.multibody.tree import Frame, WeldJoint
+from pydrake.solvers import Solve
+
+from tipdrake.errors import UsageError
+from tipdrake.objects import (
+    PACKAGE_NAME,
+    models_dir,
+)
+from tipdrake.station.scenario import Scenario
+
+ARM_URL = f"package://{PACKAGE_NAME}/irb120/irb120.sdf"
+
+
+TOOL_URL = f"package://{PACKAGE_NAME}/irb120/tool.sdf"
+
+
+ARM_MODEL, TOOL_MODEL, OBJECT_MODEL = "irb120", "tool", "object"
+
+
+SENSOR_FRAME, FINGERTIP_FRAME, FT_WELD = "ft_sensor", "fingertip", "ft_sensor_weld"
+
+
+FINGERTIP_RADIUS = 0.013  # m (tool.sdf)
+
+
+# The sensor frame is the flange frame turned +90 deg about y: its z is the flange x axis.
+X_FLANGE_SENSOR = RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2), np.zeros(3))
+
+
+# IK seed for push poses: elbow up, wrist bent down so the finger is horizontal.
+NOMINAL_PUSH_SEED = np.array([0.0, 0.5, 0.7, 0.0, -1.2, 0.0])
+
+
+def make_parser(plant: MultibodyPlant) -> Parser:
+    parser = Parser(plant)
+    parser.package_map().AddPackageXml(str(models_dir() / "package.xml"))
+    return parser
+
+
+def add_arm_and_tool(plant: MultibodyPlant, parser: Parser, X_WBase: RigidTransform):
+    """IRB120 welded to W at X_WBase, tool welded to the flange by `ft_sensor_weld`."""
+    (arm,) = parser.AddModels(url=ARM_URL)
+    (tool,) = parser.AddModels(url=TOOL_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WBase)
+    weld = plant.AddJoint(
+        WeldJoint(
+            FT_WELD,
+            plant.GetFrameByName("link_6", arm),
+            plant.GetFrameByName(SENSOR_FRAME, tool),
+            X_FLANGE_SENSOR,
+        )
+    )
+    plant.set_gravity_enabled(arm, False)
+    return arm, tool, weld
+
+
+def MakeArmPlant(scenario: Scenario) -> tuple[MultibodyPlant, Frame]:
+    """Arm + tool only (no table, no object), finalized: for FK/IK from measured joints.
+
+    Returns (plant, fingertip_frame); the sensor frame is plant.GetFrameByName("ft_sensor").
+    One plant per robot base pose is kept and shared: a finalized plant does not change,
+    every user makes its own context, and parsing the arm costs a tenth of a second.
+    """
+    X_WBase = scenario.robot_base.GetDeterministicValue()
+    return _arm_plant(tuple(X_WBase.GetAsMatrix4().ravel()))
+
+
+@functools.lru_cache(maxsize=8)
+def _arm_plant(X_WBase: tuple[float, ...]) -> tuple[MultibodyPlant, Frame]:
+    plant = MultibodyPlant(0.0)
+    pose = RigidTransform(np.reshape(X_WBase, (4, 4)))
+    add_arm_and_tool(plant, make_parser(plant), pose)
+    plant.Finalize()
+    return plant, plant.GetFrameByName(FINGERTIP_FRAME)
+
+
+def GetSensorToFingertip(scenario: Scenario | None = None) -> RigidTransform:
+    """X_SF, the fixed pose of the fingertip (ball centre) frame in the sensor frame."""
+    plant, fingertip = MakeArmPlant(scenario or Scenario())
+    context = plant.CreateDefaultContext()
+    return fingertip.CalcPose(context, plant.GetFrameByName(SENSOR_FRAME))
+
+
+def GetToolMass() -> float:
+    """Mass beyond the F/T weld (sensor body and finger), kg: a sensor at the flange reads
+    m_tool a on top of the contact force whenever the tool accelerates."""
+    plant = MultibodyPlant(0.0)
+    (tool,) = make_parser(plant).AddModels(url=TOOL_URL)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    return float(sum(plant.get_body(b).get_mass(context) for b in plant.GetBodyIndices(tool)))
+
+
+def PushOrientation(push_direction_W: np.ndarray) -> RotationMatrix:
+    """R_WS of the sensor while pushing: tool axis (S z) along the push, S x pointing down."""
+    yaw = np.arctan2(push_direction_W[1], push_direction_W[0])
+    return RotationMatrix.MakeZRotation(yaw) @ X_FLANGE_SENSOR.rotation()
+
+
+def SolveFingertipIK(
+    plant: MultibodyPlant,
+    fingertip_frame,
+    p_WF: np.ndarray,
+    R_WS: RotationMatrix,
+    q_seed: np.ndarray,
+    position_tol: float = 1e-5,
+    orientation_tol: float = 1e-4,
+    prefer_orientation: bool = False,
+) -> np.ndarray:
+    """Joint angles (6,) putting the fingertip at p_WF with the sensor frame within
+    orientation_tol (rad) of R_WS.
+
+    plant comes from MakeArmPlant. prefer_orientation: also pull the orientation towards
+    R_WS, so a wide tolerance (a tool cone) is used only as far as reach needs it. Raises
+    UsageError when the pose is out of reach.
+    """
+    ik = InverseKinematics(plant)
+    tol = np.full(3, position_tol)
+    ik.AddPositionConstraint(
+        fingertip_frame, np.zeros(3), plant.world_frame(), p_WF - tol, p_WF + tol
+    )
+    ik.AddOrientationConstraint(
+        plant.world_frame(),
+        R_WS,
+        plant.GetFrameByName(SENSOR_FRAME),
+        RotationMatrix(),
+        orientation_tol,
+    )
+    if prefer_orientation:
+        ik.AddOrientationCost(
+            plant.world_frame(), R_WS, plant.GetFrameByName(SENSOR_FRAME), RotationMatrix(), 1.0
+        )
+    q = ik.q()
+    ik.prog().AddQuadraticErrorCost(np.eye(len(q)) * 1e-3, q_seed, q)
+    ik.prog().SetInitialGuess(q, q_seed)
+    result = Solve(ik.prog())
+    if not result.is_success():
+        raise UsageError(f"fingertip position {np.round(p_WF, 4)} m is out of the arm's reach")
+    return result.GetSolution(q)

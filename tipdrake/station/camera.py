@@ -1,0 +1,179 @@
+"""camera0: where it looks (along the pivot axis, at the object's tag) and how it renders.
+
+Drake's RgbdSensor renders on the simulation's thread ("inline"); the "process" renderer
+(tipdrake.systems.parallel_camera) exists because rendering there would stall the 1 kHz
+plant, and a worker process on another core renders in parallel with the same schedule.
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    MakeRenderEngineVtk,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    Role,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import (
+    MultibodyPlant,
+)
+from pydrake.systems.primitives import (
+    ZeroOrderHold,
+)
+from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
+
+from tipdrake.errors import UsageError
+from tipdrake.objects import (
+    load_object_geometry,
+    resolve_object,
+)
+from tipdrake.station.arm import make_parser
+from tipdrake.station.placement import resting_object_pose, with_object_pose
+from tipdrake.station.scenario import CAMERA_RENDERERS, CameraConfig, Scenario
+from tipdrake.systems.parallel_camera import CaptureTime, ProcessCamera
+
+RENDERER = "vtk"
+
+
+def CameraIntrinsics(camera: CameraConfig) -> tuple[float, float, float, float]:
+    """(fx, fy, cx, cy) in pixels of the simulated camera (square pixels, centred)."""
+    info = CameraInfo(camera.width, camera.height, camera.fov_y)
+    return info.focal_x(), info.focal_y(), info.center_x(), info.center_y()
+
+
+def DefaultCameraPose(scenario: Scenario, p_W_target: np.ndarray) -> RigidTransform:
+    """X_WC looking along the pivot axis at p_W_target from camera.distance (x right, y down)."""
+    u = scenario.push_direction_W
+    axis = np.cross([0.0, 0.0, 1.0], u)
+    R_WC = RotationMatrix(np.column_stack([u, np.cross(axis, u), axis]))
+    return RigidTransform(R_WC, p_W_target - scenario.camera.distance * axis)
+
+
+def has_tag(sdf_path) -> bool:
+    """Whether the object SDF carries an AprilTag visual (a visual named `*apriltag`)."""
+    return tag_position_in_object(sdf_path) is not None
+
+
+def tag_position_in_object(sdf_path) -> np.ndarray | None:
+    """p_OT: where the object's `*apriltag` perception visual sits in its model frame O.
+
+    The object is parsed on its own (a few ms) so that the camera pose is a function of the
+    scenario alone: the trial's TagTilt needs the very X_WC the station renders from.
+    None when the model has no such visual.
+    """
+    plant = MultibodyPlant(0.0)
+    scene_graph = SceneGraph()
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    (instance,) = make_parser(plant).AddModels(str(sdf_path))
+    (body_index,) = plant.GetBodyIndices(instance)
+    body = plant.get_body(body_index)
+    X_OB = plant.GetDefaultFloatingBaseBodyPose(body)
+    inspector = scene_graph.model_inspector()
+    frame_id = plant.GetBodyFrameIdOrThrow(body_index)
+    for geometry_id in inspector.GetGeometries(frame_id, Role.kPerception):
+        if inspector.GetName(geometry_id).endswith("apriltag"):
+            return X_OB.multiply(inspector.GetPoseInFrame(geometry_id).translation())
+    return None
+
+
+def CameraPoseOf(scenario: Scenario) -> RigidTransform:
+    """X_WC of camera0 as MakeStation places it: scenario.camera.X_WC when given, otherwise
+    DefaultCameraPose aimed at the object's tag (its CoM when it has no `*apriltag` visual).
+
+    Whoever interprets camera0's images (TagTilt's pivot axis in the camera frame) must use
+    this same pose, so it is computed here once, from the scenario alone.
+    """
+    if scenario.camera.X_WC is not None:
+        return scenario.camera.X_WC.GetDeterministicValue()
+    scenario = with_object_pose(scenario)
+    _, sdf_path, _ = resolve_object(scenario.object)
+    geometry = load_object_geometry(sdf_path)
+    p_OT = tag_position_in_object(sdf_path)
+    X_WO = resting_object_pose(scenario, geometry)
+    return DefaultCameraPose(scenario, X_WO.multiply(geometry.p_OCm if p_OT is None else p_OT))
+
+
+def validate_camera(camera: CameraConfig) -> None:
+    if camera.renderer not in CAMERA_RENDERERS:
+        raise UsageError(
+            f"camera.renderer must be one of {', '.join(CAMERA_RENDERERS)}, got {camera.renderer!r}"
+        )
+    if not camera.rate_hz > 0:
+        raise UsageError(f"camera.rate_hz must be positive, got {camera.rate_hz}")
+    delay, period = camera.output_delay_s(), 1.0 / camera.rate_hz
+    low_ok = delay > 0 if camera.renderer == "process" else delay >= 0
+    if not (low_ok and delay < period):
+        bound = "(0" if camera.renderer == "process" else "[0"
+        raise UsageError(
+            f"camera.output_delay must be in {bound}, 1/rate_hz = {period:.4f}) s for the "
+            f"{camera.renderer} renderer, got {delay}"
+        )
+
+
+def add_camera(builder, plant, scene_graph, scenario: Scenario) -> None:
+    """camera0: exports camera0.rgb_image and camera0.image_time (CameraConfig's timing).
+
+    scenario must be resolved (the process renderer's worker rebuilds the scene from it).
+    """
+    camera = scenario.camera
+    validate_camera(camera)
+    period, delay = 1.0 / camera.rate_hz, camera.output_delay_s()
+    if camera.renderer == "process":
+        sensor = builder.AddNamedSystem(
+            "camera0",
+            ProcessCamera(
+                yaml_dump_typed(scenario),
+                camera.width,
+                camera.height,
+                plant.num_positions(),
+                plant.num_velocities(),
+                rate_hz=camera.rate_hz,
+                output_delay=delay,
+            ),
+        )
+        builder.Connect(plant.get_state_output_port(), sensor.GetInputPort("plant_state"))
+        builder.ExportOutput(sensor.GetOutputPort("rgb_image"), "camera0.rgb_image")
+        builder.ExportOutput(sensor.GetOutputPort("image_time"), "camera0.image_time")
+        return
+    scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    core = RenderCameraCore(
+        RENDERER,
+        CameraInfo(camera.width, camera.height, camera.fov_y),
+        ClippingRange(0.05, 5.0),
+        RigidTransform(),
+    )
+    sensor = RgbdSensor(
+        scene_graph.world_frame_id(),
+        CameraPoseOf(scenario),
+        ColorRenderCamera(core, False),
+        DepthRenderCamera(core, DepthRange(0.06, 4.9)),
+    )
+    # RgbdSensorDiscrete renders colour, depth and labels on every tick whether used or
+    # not; a hold on the colour port alone renders only what the tag tracker reads (a
+    # third less rendering per frame, measured).
+    rgbd = builder.AddNamedSystem("camera0", sensor)
+    builder.Connect(scene_graph.get_query_output_port(), rgbd.query_object_input_port())
+    hold = builder.AddNamedSystem(
+        "camera0_hold",
+        ZeroOrderHold(period, AbstractValue.Make(ImageRgba8U(camera.width, camera.height))),
+    )
+    builder.Connect(rgbd.color_image_output_port(), hold.get_input_port())
+    image = hold.get_output_port()
+    if delay > 0:
+        # The latency: a second hold republishes each frame output_delay after its capture
+        # (empty before the first one, as the process renderer's output).
+        latency = builder.AddNamedSystem(
+            "camera0_latency",
+            ZeroOrderHold(period, AbstractValue.Make(ImageRgba8U(0, 0)), delay),
+        )
+        builder.Connect(image, latency.get_input_port())
+        image = latency.get_output_port()
+    clock = builder.AddNamedSystem("camera0_time", CaptureTime(camera.rate_hz, delay))
+    builder.ExportOutput(image, "camera0.rgb_image")
+    builder.ExportOutput(clock.get_output_port(), "camera0.image_time")
