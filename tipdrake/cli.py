@@ -18,6 +18,7 @@ from tipdrake.errors import UsageError
 _COMMAND_MODULES = (
     "simulate",
     "estimate",
+    "probe",
     "reproduce",
     "campaign",
     "run",
@@ -44,9 +45,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Options whose values may start with "-" (face lists such as -y,+y,-x): argparse would
+# take such a value for an option, so "--faces -y,+y" is joined into "--faces=-y,+y".
+_DASH_VALUED = ("--faces",)
+
+
+def _join_dash_values(argv: list[str]) -> list[str]:
+    out: list[str] = []
+    it = iter(argv)
+    for arg in it:
+        if arg in _DASH_VALUED:
+            value = next(it, None)
+            out.append(arg if value is None else f"{arg}={value}")
+        else:
+            out.append(arg)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_dash_values(sys.argv[1:] if argv is None else argv))
     try:
         return int(args.handler(args) or 0)
     except UsageError as e:

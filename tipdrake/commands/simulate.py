@@ -68,8 +68,9 @@ def register(subparsers) -> None:
     p.set_defaults(handler=run)
 
 
-def _scenario(args):
-    from tipdrake.objects import models_dir
+def scenario_from_args(args):
+    """--scenario's file (its object replaced by --object when one is given), else the
+    object's own scenario."""
     from tipdrake.station import LoadScenario
 
     if args.scenario:
@@ -79,13 +80,21 @@ def _scenario(args):
         if args.object != "box" or not args.scenario:
             scenario.object = args.object
         return scenario
-    obj = args.object
+    return object_scenario(args.object, "--object")
+
+
+def object_scenario(obj: str, flag: str):
+    """The scenario for a catalogue object (its models/scenarios file) or a user SDF (the
+    default scenario with that object); UsageError naming `flag` otherwise."""
+    from tipdrake.objects import models_dir
+    from tipdrake.station import LoadScenario
+
     if obj in OBJECTS:
         return LoadScenario(filename=str(models_dir() / "scenarios" / f"{obj}.yaml"))
     if not obj.endswith(".sdf"):
-        raise UsageError(f"--object {obj}: use one of {', '.join(OBJECTS)} or a .sdf path")
+        raise UsageError(f"{flag} {obj}: use one of {', '.join(OBJECTS)} or a .sdf path")
     if not Path(obj).is_file():
-        raise UsageError(f"--object {obj}: file not found")
+        raise UsageError(f"{flag} {obj}: file not found")
     scenario = LoadScenario(filename=str(models_dir() / "scenarios" / "default.yaml"))
     scenario.object = str(Path(obj).resolve())
     return scenario
@@ -128,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     from tipdrake.experiments import run_trial
     from tipdrake.report import simulate_table
 
-    scenario = _scenario(args)
+    scenario = scenario_from_args(args)
     config = TrialConfig(
         scenario=scenario,
         eta=eta,

@@ -1,0 +1,84 @@
+"""Planning a probe (tipdrake.probe_plan): every push is checked for reach, force, tipping
+and eta before anything moves, and a face that cannot be pushed keeps its reason."""
+
+import json
+import math
+
+import pytest
+
+from tipdrake.cli import main
+from tipdrake.commands.simulate import object_scenario
+from tipdrake.control.safety_rules import SafetyConfig
+from tipdrake.errors import UsageError
+from tipdrake.probe_plan import parse_faces, plan_probe
+from tipdrake.station import PlanarPose
+
+
+def test_faces_are_parsed_and_bad_ones_named():
+    assert parse_faces("-y, +y,-x") == ("-y", "+y", "-x")
+    with pytest.raises(UsageError, match="unknown face '\\+q'"):
+        parse_faces("-y,+q")
+    with pytest.raises(UsageError, match="at least two different faces"):
+        parse_faces("-y,-y")
+
+
+def test_the_box_gets_three_faces_with_widths_between_its_opposite_edges():
+    plan = plan_probe(object_scenario("box", "--object"))
+    assert plan.refusal() == ""
+    assert [f.face for f in plan.pushable] == ["-y", "+y", "-x"]
+    for face in plan.pushable:
+        assert face.eta == pytest.approx(0.1) and face.tool_tilt <= math.radians(30.0) + 1e-6
+        assert face.scenario.q0 is not None
+    (width,) = plan.widths(0.0)
+    a, b = plan.pushable[width.i].setup, plan.pushable[width.j].setup
+    # Opposite edges of the box lie its y size apart, along the first push.
+    assert (width.i, width.j) == (0, 1)
+    assert width.width == pytest.approx(abs(a.pivot_point_W[1] - b.pivot_point_W[1]))
+    assert 0.05 < width.width < 0.3
+
+
+def test_a_face_out_of_reach_is_reported_and_a_probe_without_two_opposite_faces_refused():
+    plan = plan_probe(object_scenario("monitor", "--object"), placement=PlanarPose(x=0.5))
+    reasons = {f.face: f.reason for f in plan.faces}
+    assert "out of reach" in reasons["-y"] and "out of reach" in reasons["+y"]
+    assert reasons["-x"] == ""
+    assert plan.refusal().startswith("no two opposite faces can be pushed")
+    assert "-y: -y face out of reach" in plan.refusal()
+
+
+def test_a_push_above_the_force_cap_is_refused_with_the_force_it_needs():
+    safety = SafetyConfig(force_cap=5.0)
+    plan = plan_probe(
+        object_scenario("monitor", "--object"),
+        ("-x", "+x"),
+        placement=PlanarPose(x=0.5),
+        safety=safety,
+    )
+    assert plan.faces[0].reason == "tip needs 7 N, cap 4 N"
+
+
+def test_cli_plan_only_prints_the_plan_and_a_refusal_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "probe"
+    code = main(["probe", "--object", "monitor", "--plan-only", "--json", "--out", str(out)])
+    result = json.loads(capsys.readouterr().out)
+    assert code == 1 and result["status"] == "refused"
+    assert "no two opposite faces" in result["reason"]
+    assert [f["pushed"] for f in result["plan"]["faces"]] == [False, False, True]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--faces", "-y,+q"], "unknown face"),
+        (["--eta", "1.5"], "--eta"),
+        (["--tool-cone", "80"], "--tool-cone 80"),
+        (["--width-sd", "-1"], "--width-sd"),
+        (["--object", "nothing.sdf"], "file not found"),
+    ],
+)
+def test_cli_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path):
+    assert main(["probe", *argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "o").exists()

@@ -1,0 +1,150 @@
+"""Running a planned probe in simulation: one closed-loop push per face, then the joint fit.
+
+Each push is the full closed loop of `tipdrake simulate` (online estimator, MPC or constant
+speed, safety monitor) on the face's scenario. The pushes are sub-critical, so the object
+comes back to rest where it stood; each one starts from that rest pose in a fresh
+simulation. A push that topples the object ends the probe: the object is no longer where
+the plan put it. The trials are logged as an unknown object's would be: no planar CoM and
+no truth in their sidecars; the truth (from the model) goes in the probe set only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tipdrake.closed_loop import TrialConfig
+from tipdrake.estimation.probe_fit import ProbeEstimate, estimate_probe
+from tipdrake.experiments import TrialResult, run_trial
+from tipdrake.objects import load_object_geometry, resolve_object, resting_offset_z
+from tipdrake.probe import Probe
+from tipdrake.probe_plan import ProbePlan, truth_com
+from tipdrake.trial import Trial
+
+WIDTH_SD = 0.0005  # m, a ruler's 1 SD on the width between two opposite edges
+
+
+@dataclass
+class PushRecord:
+    face: str
+    status: str
+    reason: str
+    cycle_s: float
+    toppled: bool
+    max_theta: float  # rad, the true maximum tilt
+    tilt_rms: float  # rad, the logged tilt against the true one (what the estimator saw)
+
+    def to_json(self) -> dict:
+        return {
+            "face": self.face,
+            "status": self.status,
+            "reason": self.reason,
+            "cycle_s": self.cycle_s,
+            "toppled": self.toppled,
+            "max_theta": self.max_theta,
+            "tilt_rms": self.tilt_rms,
+        }
+
+
+@dataclass
+class ProbeRun:
+    plan: ProbePlan
+    pushes: list[PushRecord] = field(default_factory=list)
+    probe: Probe | None = None
+    estimate: ProbeEstimate | None = None
+    X_WO: np.ndarray | None = None  # (4, 4) the object's model frame at rest
+    com_object_truth: np.ndarray | None = None  # (3,) the model's CoM in its own frame
+
+    @property
+    def toppled(self) -> bool:
+        return any(p.toppled for p in self.pushes)
+
+    def com_object(self) -> list[float | None]:
+        """The estimated CoM in the object's model frame (the SDF's), for comparing with CAD:
+        a coordinate the pushes did not observe stays None."""
+        com = self.estimate.com if self.estimate is not None else [None, None, None]
+        R, p = self.X_WO[:3, :3], self.X_WO[:3, 3]
+        out: list[float | None] = [None, None, None]
+        if com[2] is not None:
+            out[2] = float(com[2] - p[2])
+        if com[0] is not None and com[1] is not None:
+            xy = R[:2, :2].T @ (np.array(com[:2], dtype=float) - p[:2])
+            out[0], out[1] = float(xy[0]), float(xy[1])
+        elif abs(R[0, 1]) < 1e-12:  # not yawed: each planar axis is the model's own
+            for i in (0, 1):
+                if com[i] is not None:
+                    out[i] = float(com[i] - p[i])
+        return out
+
+
+def run_probe(
+    plan: ProbePlan,
+    seed: int = 0,
+    width_sd: float = WIDTH_SD,
+    meshcat=None,
+    progress: Callable[[int, str, float, str], None] | None = None,
+) -> ProbeRun:
+    """Push every pushable face of the plan, then fit m and the CoM jointly."""
+    run = ProbeRun(plan)
+    pushed = plan.pushable
+    trials: list[Trial] = []
+    for k, face in enumerate(pushed):
+        config = TrialConfig(
+            scenario=face.scenario, eta=face.eta, controller=plan.controller, seed=seed + k
+        )
+
+        def show(t: float, phase: str, k=k, name=face.face) -> None:
+            if progress is not None:
+                progress(k, name, t, phase)
+
+        result, td, simulator = run_trial(config, meshcat=meshcat, progress=show)
+        run.pushes.append(_record(face.face, result, td, simulator))
+        if result.toppled:
+            return run
+        trial = result.trial
+        trial.meta.com_xy = None
+        trial.meta.truth = None
+        trial.meta.object = f"{plan.object}, face {face.face}"
+        trials.append(trial)
+    first = pushed[0]
+    _, sdf_path, _ = resolve_object(first.scenario.object)
+    geometry = load_object_geometry(sdf_path)
+    pose = plan.placement
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    X_WO = np.eye(4)
+    X_WO[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    z = first.scenario.table_top_z - resting_offset_z(geometry)
+    X_WO[:3, 3] = [pose.x, pose.y, z]
+    run.X_WO, run.com_object_truth = X_WO, np.asarray(geometry.p_OCm, dtype=float)
+    truth = {"mass": float(first.setup.mass), "com": truth_com(first.setup)}
+    widths = plan.widths(width_sd, np.random.default_rng(seed))
+    run.probe = Probe([""] * len(trials), trials, widths, plan.object, truth)
+    run.estimate = estimate_probe(run.probe)
+    return run
+
+
+def _record(face: str, result: TrialResult, td, simulator) -> PushRecord:
+    log = td.truth_log.FindLog(simulator.get_context())
+    return PushRecord(
+        face=face,
+        status=result.status,
+        reason=result.reason,
+        cycle_s=result.cycle_s,
+        toppled=result.toppled,
+        max_theta=result.max_theta_true,
+        tilt_rms=tilt_rms(result.trial, log.sample_times(), log.data()[0]),
+    )
+
+
+def tilt_rms(trial: Trial, t_true: np.ndarray, theta_true: np.ndarray) -> float:
+    """RMS of each fresh logged tilt against the true tilt when it was measured (its row's
+    time less its age): the tilt source's error as the estimator met it."""
+    fresh = trial.fresh
+    if not fresh.any() or len(t_true) < 2:
+        return math.nan
+    age = trial.tilt_age[fresh] if trial.tilt_age is not None else 0.0
+    truth = np.interp(trial.t[fresh] - age, t_true, theta_true)
+    return float(np.sqrt(np.mean((trial.theta[fresh] - truth) ** 2)))
