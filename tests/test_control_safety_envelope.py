@@ -13,10 +13,10 @@ from tipdrake.control.safety_envelope import (
     eta_floor,
     stopping_tilt,
     trigger_gap,
-    validate_eta,
     watchdog_margin,
 )
 from tipdrake.estimation.online import OnlineConfig, OnlineEstimator
+from tipdrake.eta import validate_eta
 from tipdrake.noise import TiltNoiseConfig
 from tipdrake.synthetic import SyntheticConfig, SyntheticObject, make_trial
 

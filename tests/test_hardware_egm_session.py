@@ -216,7 +216,19 @@ def test_malformed_and_wrong_type_datagrams_are_counted_and_ignored(session, rob
     assert session.fault == EgmFault.NONE
 
 
-def test_drain_answers_only_the_newest_and_step_is_limited(session, robot):
+def poll_until_read(session, datagrams: int, deadline_s: float = 5.0) -> int:
+    """Poll until the session has read `datagrams` in all (the deadline only catches a
+    broken session); returns how many polls answered."""
+    answered, deadline = 0, time.monotonic() + deadline_s
+    while session.status().counters.datagrams < datagrams and time.monotonic() < deadline:
+        answered += session.poll(0.05)
+    return answered
+
+
+def test_drain_answers_only_the_newest_fresh_message_and_step_is_limited(session, robot):
+    """Whatever part of the burst the kernel has delivered when the session polls: every
+    fresh message is answered or drained exactly once, the late and the duplicate are
+    neither, and the first reply is one ramp step."""
     robot.feedback(1)
     session.poll(0.5)
     first = robot.reply()
@@ -224,15 +236,14 @@ def test_drain_answers_only_the_newest_and_step_is_limited(session, robot):
     session.set_target(Q0 + 1.0)
     for seqno in (2, 3, 4, 3, 4):  # a burst with a late and a duplicate packet
         robot.feedback(seqno)
-    time.sleep(0.05)
-    assert poll_until_idle(session) == 1
+    answered = poll_until_read(session, datagrams=6)
+    status = session.status()
+    assert answered >= 1 and answered + status.counters.drained == 3  # the fresh 2, 3, 4
     reply = robot.reply()
     # the first step from rest is one step change (the ramp), not a clipped full step
     np.testing.assert_allclose(reply.q - Q0, STEP_CHANGE, atol=1e-15)
     np.testing.assert_array_equal(reply.qd, np.zeros(6))
-    status = session.status()
     assert status.last_seqno == 4
-    assert status.counters.drained == 2
     assert (status.sequence.duplicates, status.sequence.late) == (1, 1)
 
 

@@ -68,7 +68,8 @@ RIG_TIME_SCALE = 0.25  # plant time per wall second for the full trial (module d
 
 def _hardware_yaml(tmp_path: Path, egm: int, netft: int, tilt: int, extra: str = "") -> Path:
     """models/scenarios/hardware.yaml on free ports, with TEST_COMM_TIMEOUT_S as the EGM
-    comm timeout and the F/T staleness limit (plus overrides appended)."""
+    comm timeout and the F/T staleness limit (plus `extra` appended to its hardware
+    section, which ends the file)."""
     text = HARDWARE_YAML.read_text()
     for old, new in (
         ("port: 6510 ", f"port: {egm} "),
@@ -81,7 +82,7 @@ def _hardware_yaml(tmp_path: Path, egm: int, netft: int, tilt: int, extra: str =
     assert "port: 6600" in text
     text = text.replace("port: 6600", f"port: {tilt}")
     path = tmp_path / "hardware.yaml"
-    path.write_text(text + extra)
+    path.write_text(text + "".join(f"  {line}\n" for line in extra.splitlines() if line))
     return path
 
 
@@ -178,7 +179,7 @@ def _tilt_publisher(port: int, stop: threading.Event) -> threading.Thread:
 def test_dry_run_checks_joints_against_q0_and_never_moves_the_arm(tmp_path, capsys, offset_deg):
     egm, netft, tilt = _free_udp_ports(3)
     path = _hardware_yaml(tmp_path, egm, netft, tilt)
-    q0 = np.asarray(LoadHardwareScenario(str(path)).setup.q0)
+    q0 = np.asarray(LoadHardwareScenario(str(path)).q0)
     q_start = q0 + np.radians([offset_deg, 0, 0, 0, 0, 0])
     robot = EgmRobotEmulator(EgmEmulatorConfig(port=egm, q0=q_start.tolist()))
     sensor = NetFtEmulator(NetFtEmulatorConfig(port=netft), lambda t: np.zeros(6))
@@ -218,7 +219,7 @@ def test_bad_input_names_the_field_and_leaves_no_output_directory(tmp_path, caps
     assert main(["run", "--scenario", str(path), "--out", str(out)]) == 2
     assert "hardware.egm.cycle_s must be > 0, got 0.0" in capsys.readouterr().err
     assert not out.exists()
-    path.write_text(text + "\ntool_mass: -0.3\n")
+    path.write_text(text + "  tool_mass: -0.3\n")
     assert main(["run", "--scenario", str(path), "--out", str(out)]) == 2
     assert "tool_mass -0.3: must be a positive mass (kg)" in capsys.readouterr().err
     assert not out.exists()
@@ -243,7 +244,7 @@ def test_a_fault_mid_run_is_printed_with_its_reason_and_recorded_in_the_trial(tm
 
     egm, netft, tilt = _free_udp_ports(3)
     path = _hardware_yaml(tmp_path, egm, netft, tilt)
-    q0 = np.asarray(LoadHardwareScenario(str(path)).setup.q0)
+    q0 = np.asarray(LoadHardwareScenario(str(path)).q0)
     faults = EgmFaultInjection()
     robot = EgmRobotEmulator(EgmEmulatorConfig(port=egm, q0=q0.tolist(), faults=faults))
     sensor = NetFtEmulator(NetFtEmulatorConfig(port=netft), lambda t: np.zeros(6))
@@ -341,17 +342,17 @@ def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, c
     from tipdrake.experiments import run_trial
 
     egm, netft, tilt = _free_udp_ports(3)
-    extra = f"\ntime_scale: {RIG_TIME_SCALE}\n"
-    path = _hardware_yaml(tmp_path, egm, netft, tilt, extra)
+    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    path.write_text(path.read_text().replace("time_scale: 1.0", f"time_scale: {RIG_TIME_SCALE}"))
     hw = LoadHardwareScenario(str(path))
     box = LoadScenario(str(models_dir() / "scenarios" / "box.yaml"))
-    assert (hw.setup.object, hw.setup.object_pose, hw.setup.q0) == (
+    assert (hw.object, hw.object_pose, hw.q0) == (
         box.object,
         box.object_pose,
         box.q0,
     )
     scenario_yaml = tmp_path / "rig_scenario.yaml"
-    scenario_yaml.write_text(yaml_dump_typed(hw.setup, schema=Scenario))
+    scenario_yaml.write_text(yaml_dump_typed(hw, schema=Scenario))
 
     rig = _start_rig(scenario_yaml, egm, netft, tilt)
     try:
@@ -388,7 +389,7 @@ def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, c
     netft = result["link"]["netft"]
     assert netft["repeated_samples"] < 0.1 * netft["samples"], result["link"]
 
-    pure, _, _ = run_trial(TrialConfig(scenario=hw.setup, eta=0.5, controller="mpc", seed=0))
+    pure, _, _ = run_trial(TrialConfig(scenario=hw, eta=0.5, controller="mpc", seed=0))
     assert pure.status == "ok"
     expected = pure.offline.combined
     got = result["combined"]
@@ -409,8 +410,8 @@ def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, c
 def test_the_rig_declares_its_own_tool_mass(tmp_path):
     """The sidecar's tool_mass is the rig's when its scenario states one, else the model's."""
     egm, netft, tilt = _free_udp_ports(3)
-    for extra, expected in (("", GetToolMass()), ("\ntool_mass: 0.35\n", 0.35)):
+    for extra, expected in (("", GetToolMass()), ("tool_mass: 0.35", 0.35)):
         hw = LoadHardwareScenario(str(_hardware_yaml(tmp_path, egm, netft, tilt, extra)))
-        setup = GetTippingSetup(ResolveScenario(hw.setup))
-        meta = trial_meta(setup, hw.eta, None, hw.tool_mass)
+        setup = GetTippingSetup(ResolveScenario(hw))
+        meta = trial_meta(setup, hw.hardware.eta, None, hw.hardware.tool_mass)
         assert meta.tool_mass == pytest.approx(expected) and meta.truth is None

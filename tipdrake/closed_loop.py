@@ -30,6 +30,7 @@ from tipdrake.control.safety_envelope import MAX_ETA_FLOOR, EnvelopeConfig, eta_
 from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.estimation.estimate import Estimate, estimate
 from tipdrake.estimation.online import OnlineConfig
+from tipdrake.eta import DEFAULT_ETA
 from tipdrake.faults import LINK_FAULTS, TILT_FAULTS, WRENCH_FAULTS, InjectedFault
 from tipdrake.mechanics import STANDARD_GRAVITY, OnsetVerdict, onset_verdict
 from tipdrake.noise import TiltNoiseConfig
@@ -53,7 +54,7 @@ from tipdrake.trial import Trial, TrialMeta
 @dataclass
 class TrialConfig:
     scenario: Scenario = field(default_factory=Scenario)
-    eta: float = 0.1
+    eta: float = DEFAULT_ETA
     controller: str = "mpc"  # or "constant" (the paper's 5 mm/s both ways)
     tilt: str = "truth"  # or "vision" (render the tag and detect it)
     seed: int = 0

@@ -33,6 +33,7 @@ import numpy as np
 from tipdrake.closed_loop import TrialConfig, check_eta
 from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.errors import UsageError
+from tipdrake.eta import DEFAULT_ETA
 from tipdrake.mechanics import onset_verdict
 from tipdrake.objects import TippingSetup
 from tipdrake.probe import Width
@@ -163,7 +164,7 @@ class ProbePlan:
 def plan_probe(
     base: Scenario,
     faces: tuple[str, ...] = DEFAULT_FACES,
-    eta: float = 0.1,
+    eta: float = DEFAULT_ETA,
     controller: str = "mpc",
     tool_cone: float = TOOL_CONE,
     placement: PlanarPose | None = None,

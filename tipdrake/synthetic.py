@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from tipdrake.eta import DEFAULT_ETA
 from tipdrake.mechanics import (
     STANDARD_GRAVITY,
     theta_star,
@@ -57,7 +58,7 @@ class SyntheticObject:
 
 @dataclass
 class SyntheticConfig:
-    eta: float = 0.1
+    eta: float = DEFAULT_ETA
     speed: float = 0.005  # m/s, both ways
     rate_hz: float = 500.0
     hold_s: float = 1.0  # at rest before contact and after the retract

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from tipdrake.errors import TrialFormatError
+from tipdrake.eta import validate_eta
 from tipdrake.files import write_text_atomic
 from tipdrake.mechanics import STANDARD_GRAVITY, PivotGeometry
 
@@ -185,8 +186,13 @@ def read_meta(json_path: Path) -> TrialMeta:
     if not isinstance(gravity, (int, float)) or not math.isfinite(gravity) or gravity <= 0:
         raise TrialFormatError(f"{where}: 'gravity' must be a positive number")
     eta = data.get("eta")
-    if eta is not None and (not isinstance(eta, (int, float)) or not 0 < eta < 1):
-        raise TrialFormatError(f"{where}: 'eta' must be a number in (0, 1)")
+    if eta is not None:
+        try:
+            if not isinstance(eta, (int, float)):  # a JSON string is not a number here
+                raise ValueError
+            validate_eta(eta)
+        except ValueError:
+            raise TrialFormatError(f"{where}: 'eta' must be a number in (0, 1)") from None
     truth = data.get("truth")
     if truth is not None:
         if not isinstance(truth, dict) or not all(

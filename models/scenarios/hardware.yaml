@@ -4,26 +4,27 @@
 #       --netft-port 49152 --tilt-port 6600
 # For the real rig put the PC's address on the robot network under hardware.egm, the
 # sensor's under hardware.netft (and its counts per unit), and the vision process's stream
-# (or a camera) under tilt; docs/hardware.md explains each field.
-# Load with tipdrake.hardware.run.LoadHardwareScenario; fields left out keep their defaults.
+# (or a camera) under hardware.tilt; docs/hardware.md explains each field.
+# The same schema as a simulation scenario (tipdrake.station.Scenario), loaded with
+# tipdrake.hardware.run.LoadHardwareScenario; fields left out keep their defaults.
 # SI units, angles in rad.
 
-# The geometry of the setup, as a simulation scenario (tipdrake.station.Scenario): the
-# robot base, the object (catalogue name or SDF) and its pose on the table give the pivot
-# line and the planar CoM (known: the method assumes it); push height, q0 (the push start
-# pose; the measured joints must be within q0_tolerance of it) and the friction estimates
-# (for the tip-before-slide check). The same values as models/scenarios/box.yaml, so the
-# emulated rig and this file describe one setup.
-setup:
-  object: box
-  object_pose: {x: 0.6138, y: 0.0, yaw: 0.0}
-  robot_base:
-    translation: [0.0, 0.0, 0.035]
-  table_top_z: 0.0
-  q0: [0.0, 0.547332, 0.775065, 0.0, -1.322296, 0.0]
-  table_friction: 0.6
-  fingertip_friction: 0.4
+# The scene, as in simulation: the robot base, the object (catalogue name or SDF) and its
+# pose on the table give the pivot line and the planar CoM (known: the method assumes it);
+# push height, q0 (the push start pose; the measured joints must be within
+# hardware.q0_tolerance of it) and the friction estimates (for the tip-before-slide
+# check). The same values as models/scenarios/box.yaml, so the emulated rig and this file
+# describe one setup.
+object: box
+object_pose: {x: 0.6138, y: 0.0, yaw: 0.0}
+robot_base:
+  translation: [0.0, 0.0, 0.035]
+table_top_z: 0.0
+q0: [0.0, 0.547332, 0.775065, 0.0, -1.322296, 0.0]
+table_friction: 0.6
+fingertip_friction: 0.4
 
+# The rig (tipdrake.hardware.config.HardwareConfig).
 hardware:
   egm:
     address: 127.0.0.1        # this PC's address on the robot network
@@ -40,20 +41,19 @@ hardware:
   egm_period_s: 0.004
   ft_period_s: 0.002
   stop_on_egm_fault: true
-
-# The tilt: !UdpTiltConfig (a vision / motion-capture process, or egm-sim --tilt-port,
-# sending tipdrake-tilt/1 datagrams to this PC) or !CameraTiltConfig (a camera on this PC:
-# source, calibration yaml, X_WC, rate_hz, tag_id, tag_size).
-tilt: !UdpTiltConfig
-  address: 127.0.0.1
-  port: 6600
-  first_frame_timeout_s: 2.0
-  fresh_s: 0.1
-
-eta: 0.1
-controller: mpc
-q0_tolerance: 0.017453292519943295   # 1 deg
-ft_stale_s: 0.1
-max_trial_s: 120.0
-# truth: {mass: 0.658, z_c: 0.14624}   # only if measured some other way: adds rel_error
-# tool_mass: 0.321   # kg beyond the F/T's measuring point; default the tool model's
+  # The tilt: !UdpTiltConfig (a vision / motion-capture process, or egm-sim --tilt-port,
+  # sending tipdrake-tilt/1 datagrams to this PC) or !CameraTiltConfig (a camera on this
+  # PC: source, calibration yaml, X_WC, rate_hz, tag_id, tag_size).
+  tilt: !UdpTiltConfig
+    address: 127.0.0.1
+    port: 6600
+    first_frame_timeout_s: 2.0
+    fresh_s: 0.1
+  eta: 0.1
+  controller: mpc
+  q0_tolerance: 0.017453292519943295   # 1 deg
+  ft_stale_s: 0.1
+  max_trial_s: 120.0
+  time_scale: 1.0
+  # truth: {mass: 0.658, z_c: 0.14624}   # only if measured some other way: adds rel_error
+  # tool_mass: 0.321   # kg beyond the F/T's measuring point; default the tool model's

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from tipdrake.errors import UsageError
+from tipdrake.eta import DEFAULT_ETA
 from tipdrake.files import prepare_output_dir
 
 
@@ -40,7 +41,9 @@ def register(subparsers) -> None:
         help="a scenario file for friction, table, sensors... (models/scenarios/*.yaml); "
         "--object overrides its object, the plan its object pose, push direction and q0",
     )
-    p.add_argument("--eta", type=float, default=0.1, help="safety margin of every push (0..1)")
+    p.add_argument(
+        "--eta", type=float, default=DEFAULT_ETA, help="safety margin of every push (0..1)"
+    )
     p.add_argument("--controller", choices=("mpc", "constant"), default="mpc")
     p.add_argument(
         "--tool-cone",
@@ -67,7 +70,7 @@ def register(subparsers) -> None:
 
 
 def _check_args(args: argparse.Namespace) -> float:
-    from tipdrake.control.safety_envelope import validate_eta
+    from tipdrake.eta import validate_eta
 
     try:
         eta = validate_eta(args.eta, "--eta")

@@ -72,7 +72,7 @@ def _etas(text: str | None) -> tuple[float, ...]:
 
     if text is None:
         return paper.ETAS
-    from tipdrake.control.safety_envelope import validate_eta
+    from tipdrake.eta import validate_eta
 
     values = [v for v in text.split(",") if v.strip()]
     if not values:

@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     if not Path(args.scenario).is_file():
         raise UsageError(f"--scenario {args.scenario}: file not found")
     if args.eta is not None:
-        from tipdrake.control.safety_envelope import validate_eta
+        from tipdrake.eta import validate_eta
 
         try:
             validate_eta(args.eta, "--eta")
@@ -54,12 +54,12 @@ def run(args: argparse.Namespace) -> int:
 
     from tipdrake.hardware.run import LoadHardwareScenario, run_hardware
 
-    hw = LoadHardwareScenario(filename=args.scenario)
+    scenario = LoadHardwareScenario(filename=args.scenario)
     if args.eta is not None:
-        hw.eta = args.eta
+        scenario.hardware.eta = args.eta
     if args.controller is not None:
-        hw.controller = args.controller
-    progress = progress_line(f"running {hw.setup.object}")
+        scenario.hardware.controller = args.controller
+    progress = progress_line(f"running {scenario.object}")
     # Made only when the run starts (every check passed): bad input or a refusal leaves no
     # empty directory behind, and a path that cannot be written still stops before motion.
     out_dir: Path | None = None
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         out_dir = prepare_output_dir(args.out)
 
     result = run_hardware(
-        hw,
+        scenario,
         dry_run=args.dry_run,
         progress=None if args.json else progress,
         on_start=make_out_dir if args.out else None,
@@ -81,16 +81,17 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result.to_json(), indent=2))
     else:
-        print(_table(result, hw))
+        print(_table(result, scenario))
     return 0 if result.status == "ok" else 1
 
 
-def _table(result, hw) -> str:
+def _table(result, scenario) -> str:
     import numpy as np
 
     from tipdrake.report import estimate_table
 
-    head = f"{hw.setup.object}: eta {hw.eta:g}, controller {hw.controller}"
+    hw = scenario.hardware
+    head = f"{scenario.object}: eta {hw.eta:g}, controller {hw.controller}"
     lines = [head + (" (dry run)" if result.dry_run else "")]
     lines.append(
         f"status: {result.status.upper()}" + (f" — {result.reason}" if result.reason else "")

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from tipdrake.errors import UsageError
+from tipdrake.eta import DEFAULT_ETA
 from tipdrake.files import prepare_output_dir
 from tipdrake.progress import progress_line
 
@@ -35,7 +36,7 @@ def register(subparsers) -> None:
     p.add_argument(
         "--eta",
         type=float,
-        default=0.1,
+        default=DEFAULT_ETA,
         help="safety margin: retract when the force falls to eta * F_max (0..1)",
     )
     p.add_argument(
@@ -126,7 +127,7 @@ def _tilt_source(requested: str | None, scenario) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tipdrake.control.safety_envelope import validate_eta
+    from tipdrake.eta import validate_eta
 
     try:
         eta = validate_eta(args.eta, "--eta")

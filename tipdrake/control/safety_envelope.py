@@ -120,14 +120,3 @@ def eta_floor(
     if gap >= theta_star:
         return math.inf
     return max(math.sin(gap) / math.sin(theta_star), config.force_sds * force_noise_ratio)
-
-
-def validate_eta(eta: float, where: str = "eta") -> float:
-    """eta as a float in (0, 1), or ValueError naming `where`: the one range check of eta."""
-    try:
-        value = float(eta)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where} {eta!r}: not a number") from None
-    if not 0.0 < value < 1.0:
-        raise ValueError(f"{where} {eta!r}: must be between 0 and 1 (exclusive)")
-    return value

@@ -19,13 +19,14 @@ import numpy as np
 
 from tipdrake.control.safety_envelope import MAX_ETA_FLOOR, EnvelopeConfig, eta_floor
 from tipdrake.estimation.estimate import LIFT_OFF_CLEAR, Estimate, EstimatorSettings, estimate
+from tipdrake.eta import DEFAULT_ETA
 from tipdrake.mechanics import PivotGeometry
 from tipdrake.trial import Trial, TrialMeta
 
 
 @dataclass
 class OnlineConfig:
-    eta: float = 0.1
+    eta: float = DEFAULT_ETA
     contact_force: float = 0.08  # N, filtered push force that means contact
     force_tau_s: float = 0.02  # low-pass time constant of the trigger's force
     min_contact_s: float = 0.5  # no trigger before this long in contact

@@ -31,15 +31,14 @@ Why the run is shaped like this:
 
 import dataclasses
 import math
+import re
 import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
-import yaml
-from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 
@@ -52,10 +51,10 @@ from tipdrake.closed_loop import (
     trial_meta,
 )
 from tipdrake.control.push_logic import Phase
-from tipdrake.control.safety_envelope import validate_eta
-from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.errors import UsageError
 from tipdrake.estimation.estimate import Estimate
+from tipdrake.eta import validate_eta
+from tipdrake.hardware.config import CameraTiltConfig, HardwareConfig
 from tipdrake.hardware.egm_session import EgmFault, EgmTimeoutError
 from tipdrake.hardware.netft_driver import NetFtTimeoutError
 from tipdrake.hardware.station import (
@@ -65,79 +64,29 @@ from tipdrake.hardware.station import (
     ShutdownHardwareStation,
 )
 from tipdrake.hardware.udp_tilt import UdpTiltConfig, UdpTiltReceiver, UdpTiltSource
-from tipdrake.objects import TAG_ID, TAG_SIZE
 from tipdrake.station import (
     GetTippingSetup,
+    LoadScenario,
     MakeStation,
     ResolveScenario,
     Scenario,
 )
 from tipdrake.trial import Trial, TrialMeta
 
-# No `from __future__ import annotations`: pydrake's yaml loader reads these dataclasses'
-# annotations as real types.
 
-
-@dataclass
-class CameraTiltConfig:
-    """A camera on this PC: CameraSource (OpenCV) + TagTilt. X_WC is required: the pivot
-    axis must be expressed in the camera frame, and only the rig's calibration knows it."""
-
-    source: str = "0"  # device index (digits), stream URL or video file
-    calibration: str = ""  # camera yaml (tipdrake calibrate-camera)
-    X_WC: Transform | None = None
-    rate_hz: float = 30.0
-    tag_id: int = TAG_ID
-    tag_size: float = TAG_SIZE  # m, the black square's edge
-
-
-@dataclass
-class KnownTruth:
-    """Reference values measured some other way (a scale, a balance test), for rel_error."""
-
-    mass: float = 0.0  # kg
-    z_c: float = 0.0  # m above the pivot line
-
-
-@dataclass
-class HardwareScenario:
-    """Everything `tipdrake run` needs; load with LoadHardwareScenario.
-
-    setup: the geometry as a simulation Scenario (robot base, object name or SDF and its
-    pose on the table, push yaw and height, q0, friction estimates). The object's pivot line
-    and planar CoM come from it (the method assumes the planar CoM is known); its SDF mass is
-    NOT taken as truth here. setup's plant, ft_sensor noise and camera are not used, and
-    `hardware` here takes the place of setup.hardware for MakeStation(..., hardware=True).
-    """
-
-    setup: Scenario = field(default_factory=Scenario)
-    hardware: HardwareStationConfig = field(default_factory=HardwareStationConfig)
-    tilt: UdpTiltConfig | CameraTiltConfig = field(default_factory=UdpTiltConfig)
-    eta: float = 0.1
-    controller: str = "mpc"  # or "constant"
-    safety: SafetyConfig = field(default_factory=SafetyConfig)
-    q0_tolerance: float = math.radians(1.0)  # rad, per joint, measured vs setup.q0
-    ft_stale_s: float = 0.1  # s: a stale Net F/T stream this long stops the run
-    max_trial_s: float = 120.0  # s of diagram time
-    truth: KnownTruth | None = None
-    # kg, the mass the F/T reads beyond its measuring point (tool, adapter, ball); None: the
-    # tool model's (models/irb120/tool.sdf). The estimator removes its inertial force.
-    tool_mass: float | None = None
-    # Diagram seconds per wall second. 1 on the real arm (anything else is refused unless
-    # EGM is on loopback): a busy test machine runs `egm-sim --time-scale 0.5` and this 0.5.
-    time_scale: float = 1.0
-
-
-def LoadHardwareScenario(filename: str | None = None, data: str | None = None) -> HardwareScenario:
-    """A HardwareScenario from YAML (fields left out keep their defaults); UsageError on a
-    malformed file, naming it."""
-    try:
-        return yaml_load_typed(
-            schema=HardwareScenario, filename=filename, data=data, defaults=HardwareScenario()
-        )
-    except (RuntimeError, ValueError, TypeError, yaml.YAMLError) as e:
+def LoadHardwareScenario(filename: str | None = None, data: str | None = None) -> Scenario:
+    """A scenario for the real rig, from YAML: the scene as in simulation, the rig under
+    `hardware:` (HardwareConfig). UsageError on a malformed file, naming it, and a one-line
+    migration note for the retired layout with a `setup:` section."""
+    text = Path(filename).read_text() if filename is not None else data or ""
+    if re.search(r"^setup:", text, re.MULTILINE):
         source = filename if filename is not None else "hardware scenario data"
-        raise UsageError(f"{source}: bad hardware scenario ({str(e).splitlines()[0]})") from None
+        raise UsageError(
+            f"{source}: the setup: section is retired: move its fields to the top level and "
+            "eta, controller, tilt, safety, truth, tool_mass and the limits under hardware: "
+            "(models/scenarios/hardware.yaml)"
+        )
+    return LoadScenario(filename=filename, data=data)
 
 
 @dataclass
@@ -161,42 +110,42 @@ class HardwareTrialDiagram:
         return self.station.GetSubsystemByName(NETFT_SYSTEM_NAME).driver
 
 
-def _trial_config(hw: HardwareScenario, scenario: Scenario) -> TrialConfig:
+def _trial_config(hw: HardwareConfig, scenario: Scenario) -> TrialConfig:
     return TrialConfig(
         scenario=scenario,
         eta=hw.eta,
         controller=hw.controller,
         safety=hw.safety,
-        diffik_period_s=hw.hardware.egm_period_s,
+        diffik_period_s=hw.egm_period_s,
     )
 
 
-def _validate(hw: HardwareScenario) -> None:
+def _validate(hw: HardwareConfig) -> None:
     try:
-        validate_eta(hw.eta, "eta")
+        validate_eta(hw.eta, "hardware.eta")
     except ValueError as e:
         raise UsageError(str(e)) from None
     if hw.tool_mass is not None and not (math.isfinite(hw.tool_mass) and hw.tool_mass > 0):
-        raise UsageError(f"tool_mass {hw.tool_mass}: must be a positive mass (kg)")
+        raise UsageError(f"hardware.tool_mass {hw.tool_mass}: must be a positive mass (kg)")
     if hw.controller not in ("mpc", "constant"):
-        raise UsageError(f"controller {hw.controller!r}: use mpc or constant")
+        raise UsageError(f"hardware.controller {hw.controller!r}: use mpc or constant")
     if not 0.0 < hw.time_scale <= 1.0:
-        raise UsageError(f"time_scale {hw.time_scale}: must be in (0, 1]")
-    if hw.time_scale != 1.0 and not hw.hardware.egm.address.startswith("127."):
-        raise UsageError("time_scale below 1 is for loopback dry runs only (EGM on 127.x)")
+        raise UsageError(f"hardware.time_scale {hw.time_scale}: must be in (0, 1]")
+    if hw.time_scale != 1.0 and not hw.egm.address.startswith("127."):
+        raise UsageError("hardware.time_scale below 1 is for loopback dry runs only (EGM on 127.x)")
     if isinstance(hw.tilt, CameraTiltConfig):
         if hw.tilt.X_WC is None:
-            raise UsageError("tilt: a camera needs X_WC (the camera's pose in W)")
+            raise UsageError("hardware.tilt: a camera needs X_WC (the camera's pose in W)")
         if not hw.tilt.calibration:
-            raise UsageError("tilt: a camera needs its calibration yaml")
+            raise UsageError("hardware.tilt: a camera needs its calibration yaml")
     try:
-        hw.hardware.egm.ramp_limits()
+        hw.egm.ramp_limits()
     except ValueError as e:
         raise UsageError(f"hardware.egm.{e}") from None
-    _check_host("hardware.egm.address", hw.hardware.egm.address)
-    _check_host("hardware.netft.address", hw.hardware.netft.address)
+    _check_host("hardware.egm.address", hw.egm.address)
+    _check_host("hardware.netft.address", hw.netft.address)
     if isinstance(hw.tilt, UdpTiltConfig):
-        _check_host("tilt.address", hw.tilt.address)
+        _check_host("hardware.tilt.address", hw.tilt.address)
 
 
 def _check_host(field: str, host: str) -> None:
@@ -210,22 +159,20 @@ def _check_host(field: str, host: str) -> None:
         ) from None
 
 
-def BuildHardwareTrialDiagram(hw: HardwareScenario) -> HardwareTrialDiagram:
+def BuildHardwareTrialDiagram(scenario: Scenario) -> HardwareTrialDiagram:
     """The real-arm trial diagram. Building it opens the EGM and tilt ports (the session
     starts answering the robot, holding it where it is); the caller owns the result and must
     ShutdownHardwareStation(td.station) and td.close_tilt() (run_hardware does)."""
+    hw = scenario.hardware
     _validate(hw)
-    scenario = ResolveScenario(hw.setup)
-    scenario.ft_sensor = dataclasses.replace(
-        scenario.ft_sensor, rate_hz=1.0 / hw.hardware.ft_period_s
-    )
+    scenario = ResolveScenario(scenario)
+    scenario.ft_sensor = dataclasses.replace(scenario.ft_sensor, rate_hz=1.0 / hw.ft_period_s)
     setup = GetTippingSetup(scenario)
     truth = None if hw.truth is None else {"mass": hw.truth.mass, "z_c": hw.truth.z_c}
     meta = trial_meta(setup, hw.eta, truth, hw.tool_mass)
     builder = DiagramBuilder()
     close_tilt, tilt = _make_tilt(builder, hw, setup)
     try:
-        scenario.hardware = hw.hardware
         station = builder.AddNamedSystem("station", MakeStation(scenario, hardware=True))
     except BaseException:
         close_tilt()
@@ -251,7 +198,7 @@ def BuildHardwareTrialDiagram(hw: HardwareScenario) -> HardwareTrialDiagram:
     )
 
 
-def _make_tilt(builder: DiagramBuilder, hw: HardwareScenario, setup):
+def _make_tilt(builder: DiagramBuilder, hw: HardwareConfig, setup):
     """(close, tilt system) for the configured tilt source."""
     if isinstance(hw.tilt, UdpTiltConfig):
         receiver = UdpTiltReceiver(hw.tilt.address, hw.tilt.port)
@@ -299,7 +246,7 @@ class ReadyCheck:
         return dataclasses.asdict(self)
 
 
-def check_ready(td: HardwareTrialDiagram, hw: HardwareScenario) -> ReadyCheck:
+def check_ready(td: HardwareTrialDiagram, hw: HardwareConfig) -> ReadyCheck:
     """Check the addresses and states before any motion (after Simulator.Initialize, which
     waited for the robot and started the Net F/T stream). Waits up to the tilt's
     first_frame_timeout_s for a fresh tilt (UDP source); a camera's tilt is checked by the
@@ -308,7 +255,7 @@ def check_ready(td: HardwareTrialDiagram, hw: HardwareScenario) -> ReadyCheck:
     session = td.session
     status = session.status()
     feedback = session.feedback()
-    egm_where = f"{hw.hardware.egm.address}:{hw.hardware.egm.port}"
+    egm_where = f"{hw.egm.address}:{hw.egm.port}"
     if feedback is None:
         egm = f"{egm_where}: no robot message"
         reasons.append(f"EGM: no message from the robot on {egm_where}")
@@ -327,10 +274,10 @@ def check_ready(td: HardwareTrialDiagram, hw: HardwareScenario) -> ReadyCheck:
                 f"EGM not active: motors {feedback.motor_state.name}, MCI "
                 f"{feedback.mci_state.name}, RAPID {feedback.rapid_state.name}"
             )
-        elif age is None or age > hw.hardware.egm.comm_timeout_s:
+        elif age is None or age > hw.egm.comm_timeout_s:
             reasons.append(f"EGM: the robot stopped streaming ({age:.3f} s since its last message)")
 
-    netft_where = f"{hw.hardware.netft.address}:{hw.hardware.netft.port}"
+    netft_where = f"{hw.netft.address}:{hw.netft.port}"
     reading = td.netft.latest()
     if reading is None:
         netft = f"{netft_where}: no record"
@@ -358,7 +305,7 @@ def check_ready(td: HardwareTrialDiagram, hw: HardwareScenario) -> ReadyCheck:
     return ReadyCheck(reasons[0] if reasons else "", egm, netft, tilt, error_deg)
 
 
-def _check_tilt(td: HardwareTrialDiagram, hw: HardwareScenario, reasons: list[str]) -> str:
+def _check_tilt(td: HardwareTrialDiagram, hw: HardwareConfig, reasons: list[str]) -> str:
     if not isinstance(hw.tilt, UdpTiltConfig):
         return f"camera {hw.tilt.source}: checked when the approach begins"
     cfg = hw.tilt
@@ -443,7 +390,7 @@ class _Watchdog:
     (a stale Net F/T stream out of the retract, no fresh tilt as the approach begins)
     and on an EGM fault, keeping the first one."""
 
-    def __init__(self, td: HardwareTrialDiagram, hw: HardwareScenario):
+    def __init__(self, td: HardwareTrialDiagram, hw: HardwareConfig):
         self._td = td
         self._hw = hw
         self._egm = td.station.GetOutputPort("irb120.egm_fault")
@@ -496,7 +443,7 @@ class _Watchdog:
 
 
 def run_hardware(
-    hw: HardwareScenario,
+    scenario: Scenario,
     *,
     dry_run: bool = False,
     progress: Callable[[float, str], None] | None = None,
@@ -511,10 +458,11 @@ def run_hardware(
     place for side effects that only a run should leave behind (an output directory), so
     a refusal or bad input leaves nothing; what it raises ends the run before any motion.
     """
-    verdict = check_feasibility(TrialConfig(scenario=hw.setup))
+    hw = scenario.hardware
+    verdict = check_feasibility(TrialConfig(scenario=scenario))
     if not verdict.feasible:
         return HardwareRunResult("refused", f"not attempted: {verdict.reason}", dry_run, None)
-    td = BuildHardwareTrialDiagram(hw)
+    td = BuildHardwareTrialDiagram(scenario)
     try:
         simulator = Simulator(td.diagram)
         try:
@@ -548,7 +496,7 @@ def _run_trial(td, hw, simulator: Simulator, check: ReadyCheck, progress) -> Har
     _start_from(td, context, np.asarray(td.session.feedback().q, dtype=float))
     watchdog = _Watchdog(td, hw)
     simulator.set_monitor(watchdog)
-    pacer = _RealTimePacer(pacing_period(hw.hardware), hw.time_scale)
+    pacer = _RealTimePacer(pacing_period(hw), hw.time_scale)
     ctrl_context = td.controller.GetMyContextFromRoot(context)
     t0 = context.get_time()
     start = time.perf_counter()

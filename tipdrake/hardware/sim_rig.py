@@ -38,7 +38,7 @@ Why it is built this way:
   and is not caught up. Every AdvanceTo goes to an exact multiple of the plant time step
   (`_advance_one_plant_step` says why). `time_scale` < 1 runs the plant slower than the
   wall clock (0.5: half speed) for loopback tests on a machine too busy to simulate in real
-  time; the PC side must then run its diagram at the same rate (HardwareScenario.time_scale).
+  time; the PC side must then run its diagram at the same rate (the scenario's hardware.time_scale).
 - The PC and the robot run on separate clocks, so the targets the robot picks up advance
   unevenly (one cycle none, the next two cycles' worth); a real IRB120 smooths that with its
   EGM reference filter (RAPID's \\LpFilter) and its servo bandwidth. The station's in-plant

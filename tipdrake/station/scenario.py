@@ -16,7 +16,7 @@ from pydrake.multibody.plant import (
 )
 
 from tipdrake.errors import UsageError
-from tipdrake.hardware.station import HardwareStationConfig
+from tipdrake.hardware.config import HardwareConfig
 from tipdrake.noise import WrenchNoiseConfig
 
 
@@ -130,8 +130,9 @@ class Scenario:
     pair coefficients (object-table, finger-object). fingertip_mesh_resolution: the
     fingertip's hydroelastic mesh resolution hint (m); None: the tool model's (4 mm,
     converged). Coarser is faster and less faithful (models/irb120/tool.sdf).
-    hardware: the real rig's EGM and Net F/T (MakeStation(..., hardware=True)); unused in
-    simulation.
+    hardware: the real rig (tipdrake.hardware.config.HardwareConfig: EGM, Net F/T, tilt
+    source, tool mass, limits, the run's eta and controller), which `tipdrake run` and
+    MakeStation(..., hardware=True) use; unused in simulation.
     """
 
     object: str = "box"
@@ -150,7 +151,7 @@ class Scenario:
     plant: MultibodyPlantConfig = field(default_factory=_default_plant_config)
     ft_sensor: FtSensorConfig = field(default_factory=FtSensorConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
-    hardware: HardwareStationConfig = field(default_factory=HardwareStationConfig)
+    hardware: HardwareConfig = field(default_factory=HardwareConfig)
 
     @property
     def push_direction_W(self) -> np.ndarray:
