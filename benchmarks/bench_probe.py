@@ -1,0 +1,85 @@
+"""`tipdrake probe` in simulation: accuracy and interval coverage of m and the 3-D CoM.
+
+    python benchmarks/bench_probe.py [--objects box,heart,flashlight] [--seeds 3]
+        [--faces -y,+y,-x] [--mesh 0.004]
+
+Each object is planned once (placement, faces, tool tilt) and probed with every seed: the
+full closed loop on each face (MPC, eta 0.1, the tag noise model on the tilt), then the
+joint fit. Prints per probe the mass error, the CoM error per axis and whether the 95 %
+intervals cover the truth, then the medians and the coverage over all probes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from tipdrake.commands.simulate import object_scenario
+from tipdrake.probe_plan import parse_faces, plan_probe
+from tipdrake.probe_run import run_probe
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", default="box,heart,flashlight")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--faces", default="-y,+y,-x")
+    parser.add_argument("--mesh", type=float, default=None, help="fingertip mesh (m)")
+    args = parser.parse_args()
+    faces = parse_faces(args.faces)
+    rows = []
+    for name in args.objects.split(","):
+        base = object_scenario(name, "--object")
+        base.fingertip_mesh_resolution = args.mesh
+        plan = plan_probe(base, faces)
+        print("\n".join(plan.lines()), flush=True)
+        for seed in range(args.seeds):
+            start = time.perf_counter()
+            run = run_probe(plan, seed=seed)
+            wall = time.perf_counter() - start
+            est, truth = run.estimate, run.probe.truth if run.probe else None
+            if est is None or not est.ok:
+                reason = est.reason if est is not None else "toppled"
+                print(f"{name} seed {seed}: refused ({reason})", flush=True)
+                rows.append(None)
+                continue
+            m_err = est.mass / truth["mass"] - 1
+            m_cov = est.mass_ci95[0] <= truth["mass"] <= est.mass_ci95[1]
+            com_err = [
+                None if c is None else c - t for c, t in zip(est.com, truth["com"], strict=True)
+            ]
+            com_cov = [
+                None if ci is None else ci[0] <= t <= ci[1]
+                for ci, t in zip(est.com_ci95, truth["com"], strict=True)
+            ]
+            rows.append((m_err, m_cov, com_err, com_cov))
+            shown = "  ".join(
+                f"{axis} -" if e is None else f"{axis} {1e3 * e:+.2f} mm{'' if c else '!'}"
+                for axis, e, c in zip("xyz", com_err, com_cov, strict=True)
+            )
+            print(
+                f"{name} seed {seed}: m {100 * m_err:+.2f} %{'' if m_cov else '!'}  {shown}  "
+                f"(wall {wall:.0f} s; ! = outside the 95 % interval)",
+                flush=True,
+            )
+    done = [r for r in rows if r is not None]
+    print(f"\n{len(done)} of {len(rows)} probes estimated")
+    if not done:
+        return
+    m = np.abs([r[0] for r in done])
+    print(f"median |m error| {100 * np.median(m):.2f} %, max {100 * m.max():.2f} %")
+    print(f"m covered {sum(r[1] for r in done)}/{len(done)}")
+    for k, axis in enumerate("xyz"):
+        errs = [abs(r[2][k]) for r in done if r[2][k] is not None]
+        covs = [r[3][k] for r in done if r[3][k] is not None]
+        if errs:
+            print(
+                f"com {axis}: median |error| {1e3 * np.median(errs):.2f} mm, max "
+                f"{1e3 * max(errs):.2f} mm, covered {sum(covs)}/{len(covs)}"
+            )
+
+
+if __name__ == "__main__":
+    main()
