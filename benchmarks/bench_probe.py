@@ -1,12 +1,13 @@
 """`tipdrake probe` in simulation: accuracy and interval coverage of m and the 3-D CoM.
 
-    python benchmarks/bench_probe.py [--objects box,heart,flashlight] [--seeds 3]
+    python benchmarks/bench_probe.py [--objects box,flashlight,heart] [--seeds 3]
         [--faces -y,+y,-x] [--mesh 0.004]
 
 Each object is planned once (placement, faces, tool tilt) and probed with every seed: the
 full closed loop on each face (MPC, eta 0.1, the tag noise model on the tilt), then the
-joint fit. Prints per probe the mass error, the CoM error per axis and whether the 95 %
-intervals cover the truth, then the medians and the coverage over all probes.
+joint fit. An object whose plan is refused is reported with the reason. Prints per probe
+the mass error, the CoM error per axis and whether the 95 % intervals cover the truth,
+then the medians and the coverage over all probes.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from tipdrake.probe_run import run_probe
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--objects", default="box,heart,flashlight")
+    parser.add_argument("--objects", default="box,flashlight,heart")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--faces", default="-y,+y,-x")
     parser.add_argument("--mesh", type=float, default=None, help="fingertip mesh (m)")
@@ -35,6 +36,9 @@ def main() -> None:
         base.fingertip_mesh_resolution = args.mesh
         plan = plan_probe(base, faces)
         print("\n".join(plan.lines()), flush=True)
+        if plan.refusal():
+            print(f"{name}: not probed ({plan.refusal()})", flush=True)
+            continue
         for seed in range(args.seeds):
             start = time.perf_counter()
             run = run_probe(plan, seed=seed)

@@ -43,7 +43,17 @@ def test_a_face_out_of_reach_is_reported_and_a_probe_without_two_opposite_faces_
     assert "out of reach" in reasons["-y"] and "out of reach" in reasons["+y"]
     assert reasons["-x"] == ""
     assert plan.refusal().startswith("no two opposite faces can be pushed")
-    assert "-y: -y face out of reach" in plan.refusal()
+    assert "-y: out of reach (push start, tool cone 30 deg)" in plan.refusal()
+
+
+def test_a_base_that_would_roll_sideways_is_not_pushed_on_that_face():
+    """The heart's sides rest on one lobe each, beside the push line: pushed there it rolls
+    (in the loop the slip check stopped it); its front face tips about a straight edge."""
+    plan = plan_probe(object_scenario("heart", "--object"), placement=PlanarPose(x=0.475))
+    reasons = {f.face: f.reason for f in plan.faces}
+    assert "mm beside the push line and roll sideways" in reasons["-y"]
+    assert "mm beside the push line and roll sideways" in reasons["+y"]
+    assert reasons["-x"] == ""
 
 
 def test_a_push_above_the_force_cap_is_refused_with_the_force_it_needs():
@@ -82,3 +92,37 @@ def test_cli_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
     assert not (tmp_path / "o").exists()
+
+
+BULGED_BOX = """<?xml version="1.0"?>
+<sdf version="1.9">
+  <model name="bulged_box">
+    <link name="body">
+      <inertial>
+        <pose>0 0 0.1 0 0 0</pose>
+        <mass>0.5</mass>
+        <inertia><ixx>0.002</ixx><iyy>0.002</iyy><izz>0.001</izz>
+          <ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia>
+      </inertial>
+      <collision name="box">
+        <pose>0 0 0.1 0 0 0</pose>
+        <geometry><box><size>0.08 0.08 0.2</size></box></geometry>
+      </collision>
+      <collision name="bulge">
+        <pose>0 -0.03 0.18 0 0 0</pose>
+        <geometry><sphere><radius>0.025</radius></sphere></geometry>
+      </collision>
+    </link>
+  </model>
+</sdf>
+"""
+
+
+def test_a_face_curved_where_the_finger_pushes_is_not_pushed(tmp_path):
+    sdf = tmp_path / "bulged_box.sdf"
+    sdf.write_text(BULGED_BOX)
+    base = object_scenario(str(sdf), "--object")
+    plan = plan_probe(base, ("-y", "+y"), placement=PlanarPose(x=0.45))
+    reasons = {f.face: f.reason for f in plan.faces}
+    assert reasons["-y"].startswith("the face is curved where the finger pushes")
+    assert reasons["+y"] == ""

@@ -329,13 +329,8 @@ def derive_tipping_setup(
         raise UsageError(f"{name}: push height {push_height:.3f} m is not on the object")
 
     start = np.array([*(com_xy - 10.0 * u[:2]), push_z])
-    entries = []
-    for shape, X_OG in geometry.shapes:
-        X_GW = (X_WO @ X_OG).inverse()
-        s = _ray_entry(shape, X_GW.multiply(start), X_GW.rotation().multiply(u))
-        if s is not None:
-            entries.append(s)
-    if not entries:
+    entry = _entry(geometry, X_WO, start, u)
+    if entry is None:
         raise UsageError(f"{name}: the push line at {push_height:.3f} m misses the object")
     return TippingSetup(
         name=name,
@@ -347,7 +342,61 @@ def derive_tipping_setup(
         pivot_axis_W=np.cross([0.0, 0.0, 1.0], u),
         com_xy_W=com_xy.copy(),
         push_height=push_z,
-        p_W_near_face=start + min(entries) * u,
+        p_W_near_face=start + entry * u,
         top_height=top,
         push_direction_W=u,
     )
+
+
+def _entry(geometry: ObjectModelGeometry, X_WO, start: np.ndarray, u: np.ndarray) -> float | None:
+    """Distance along u from start (W) to where the line first enters the object."""
+    entries = []
+    for shape, X_OG in geometry.shapes:
+        X_GW = (X_WO @ X_OG).inverse()
+        s = _ray_entry(shape, X_GW.multiply(start), X_GW.rotation().multiply(u))
+        if s is not None:
+            entries.append(s)
+    return min(entries) if entries else None
+
+
+def face_profile(setup: TippingSetup, X_WO, heights, name_or_path: str) -> list[float | None]:
+    """Where the pushed face lies, along the push, at each height (W z) of the push plane,
+    relative to the push point (m; None where the line misses the object): the face's
+    profile in the plane the finger moves in as the object tips.
+
+    X_WO as for derive_tipping_setup (its z is ignored: the object stands on the table).
+    """
+    geometry, X_WO = _standing(setup, X_WO, name_or_path)
+    u = np.asarray(setup.push_direction_W, dtype=float)
+    out = []
+    for z in heights:
+        start = np.array([*(setup.com_xy_W - 10.0 * u[:2]), z])
+        entry = _entry(geometry, X_WO, start, u)
+        out.append(None if entry is None else float((start + entry * u - setup.p_W_near_face) @ u))
+    return out
+
+
+def pivot_support(setup: TippingSetup, X_WO, name_or_path: str) -> tuple[float, float]:
+    """Where the base touches the table along the pivot line: the span (m along the pivot
+    axis, from the push line through the CoM) of the bottom points within BOTTOM_TOLERANCE
+    of the pivot line. Tipping stays in the push plane only when the span straddles 0; a
+    base that rests on the pivot line beside the push line (one lobe of a round base) rolls
+    sideways onto its rim as it tips."""
+    geometry, X_WO = _standing(setup, X_WO, name_or_path)
+    pts = X_WO.multiply(geometry.collision_points_O().T).T
+    table_z = float(setup.pivot_point_W[2])
+    rel = pts[pts[:, 2] <= table_z + BOTTOM_TOLERANCE][:, :2] - setup.com_xy_W
+    along = rel @ np.asarray(setup.push_direction_W)[:2]
+    lateral = rel[along >= setup.d - 5 * BOTTOM_TOLERANCE] @ np.asarray(setup.pivot_axis_W)[:2]
+    return float(lateral.min()), float(lateral.max())
+
+
+def _standing(setup: TippingSetup, X_WO, name_or_path: str):
+    """The object's parsed geometry and X_WO with the object standing on the table."""
+    from pydrake.math import RigidTransform
+
+    _, path, _ = resolve_object(name_or_path)
+    geometry = load_object_geometry(path)
+    p = np.asarray(X_WO.translation(), dtype=float).copy()
+    p[2] = float(setup.pivot_point_W[2]) - resting_offset_z(geometry)
+    return geometry, RigidTransform(X_WO.rotation(), p)

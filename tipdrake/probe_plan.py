@@ -4,6 +4,13 @@ A probe pushes several side faces of one object, each tipping it about the oppos
 edge (tipdrake.estimation.probe_fit turns the pushes into m and the 3-D CoM). Every push
 is checked before anything moves:
 
+- a flat face: the pushed face's profile in the push plane, read FACE_DZ above and below
+  the push point, straight within FACE_CURVATURE and upright within FACE_SLOPE. The
+  contact kinematics (the tilt from the fingertip's travel) and the safety monitor's slip
+  check assume a flat upright face; on a curved one the slip check stops the push;
+- a pivot on the push line: the base's contact along the pivot line straddles the push line
+  through the CoM (tipdrake.objects.pivot_support), or the object rolls sideways as it
+  tips (the side of a heart rests on one lobe);
 - reach: the push-start pose, and the pose at the end of the longest push (to theta*),
   solved by IK with the tool allowed to tilt within `tool_cone` of horizontal. The ball's
   contact normal is the face's whichever way the tool points, so a tilted tool pushes the
@@ -35,7 +42,7 @@ from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.errors import UsageError
 from tipdrake.eta import DEFAULT_ETA
 from tipdrake.mechanics import onset_verdict
-from tipdrake.objects import TippingSetup
+from tipdrake.objects import TippingSetup, face_profile, pivot_support
 from tipdrake.probe import Width
 from tipdrake.station import (
     FINGERTIP_RADIUS,
@@ -49,6 +56,7 @@ from tipdrake.station import (
     SolveFingertipIK,
     TravelToTilt,
 )
+from tipdrake.station.placement import pose_transform
 
 # Push yaw (rad about z) for each face, named by its outward normal in W at rest: the "-y"
 # face looks towards -y and is pushed along +y.
@@ -57,6 +65,10 @@ OPPOSITE = {"-y": "+y", "+y": "-y", "-x": "+x", "+x": "-x"}
 DEFAULT_FACES = ("-y", "+y", "-x")
 TOOL_CONE = math.radians(30.0)  # the tool may tilt this far from horizontal
 FORCE_CAP_SHARE = 0.8
+FACE_DZ = 0.01  # m above and below the push point where the face's profile is read
+FACE_CURVATURE = 0.0005  # m, off a straight profile over +-FACE_DZ
+FACE_SLOPE = math.tan(math.radians(5.0))  # off upright
+PIVOT_SPAN_SLACK = 0.001  # m: the base's contact on the pivot line may end this short of it
 # Candidate placements: the object's model frame at x (m) in front of the base, y = 0.
 PLACEMENT_X = tuple(np.round(np.arange(0.35, 0.5501, 0.025), 3))
 
@@ -213,6 +225,9 @@ def _plan_face(
         plan.reason = str(e)
         return plan
     plan.setup = setup
+    plan.reason = _face_shape(setup, pose, scenario.object)
+    if plan.reason:
+        return plan
     lever = float(setup.push_height - setup.pivot_point_W[2])
     u = np.asarray(setup.push_direction_W)
     face_offset = float((setup.pivot_point_W - setup.p_W_near_face) @ u)
@@ -243,7 +258,7 @@ def _plan_face(
         q0 = PushStartConfiguration(scenario, standoff=scenario.start_gap, tool_cone=tool_cone)
     except UsageError:
         cone = math.degrees(tool_cone)
-        plan.reason = f"{face} face out of reach (push start, tool cone {cone:.0f} deg)"
+        plan.reason = f"out of reach (push start, tool cone {cone:.0f} deg)"
         return plan
     arm, fingertip = MakeArmPlant(scenario)
     context = arm.CreateDefaultContext()
@@ -254,7 +269,7 @@ def _plan_face(
     try:
         SolveFingertipIK(arm, fingertip, p_start + travel * u, R_WS, q0)
     except UsageError:
-        plan.reason = f"{face} face: the push leaves the arm's reach before theta*"
+        plan.reason = "the push leaves the arm's reach before theta*"
         return plan
     plan.tool_tilt = float(PushOrientation(u).InvertAndCompose(R_WS).ToAngleAxis().angle())
     scenario.q0 = np.asarray(q0).tolist()
@@ -263,6 +278,33 @@ def _plan_face(
         plan.reason = verdict.refused
     plan.eta, plan.note = verdict.eta, verdict.note
     return plan
+
+
+def _face_shape(setup: TippingSetup, pose: PlanarPose, obj: str) -> str:
+    """'' for a pivot on the push line and a flat upright face at the push point, else why
+    the push is left out."""
+    z = float(setup.push_height)
+    dz = min(FACE_DZ, 0.5 * (setup.top_height - z), 0.5 * (z - setup.pivot_point_W[2]))
+    X_WO = pose_transform(pose)
+    lo, hi = pivot_support(setup, X_WO, obj)
+    if not lo - PIVOT_SPAN_SLACK <= 0.0 <= hi + PIVOT_SPAN_SLACK:
+        return (
+            f"the base would tip about a point {1e3 * min(abs(lo), abs(hi)):.0f} mm "
+            "beside the push line and roll sideways"
+        )
+    below, _, above = face_profile(setup, X_WO, (z - dz, z, z + dz), obj)
+    if below is None or above is None:
+        return f"no surface within {1e3 * dz:.0f} mm of the push point"
+    bend, slope = below + above, (above - below) / (2 * dz)
+    if abs(bend) > FACE_CURVATURE:
+        return (
+            f"the face is curved where the finger pushes ({1e3 * bend:+.1f} mm off straight "
+            f"over +-{1e3 * dz:.0f} mm; the tilt from the finger's travel and the slip check "
+            "need a flat face)"
+        )
+    if abs(slope) > FACE_SLOPE:
+        return f"the face leans {math.degrees(math.atan(slope)):+.0f} deg off upright"
+    return ""
 
 
 def truth_com(setup: TippingSetup) -> np.ndarray:
