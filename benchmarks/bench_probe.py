@@ -7,7 +7,8 @@ Each object is planned once (placement, faces, tool tilt) and probed with every 
 full closed loop on each face (MPC, eta 0.1, the tag noise model on the tilt), then the
 joint fit. An object whose plan is refused is reported with the reason. Prints per probe
 the mass error, the CoM error per axis and whether the 95 % intervals cover the truth,
-then the medians and the coverage over all probes.
+each probe's summed push cycles and wall time, then the medians and the coverage over all
+probes.
 """
 
 from __future__ import annotations
@@ -63,9 +64,11 @@ def main() -> None:
                 f"{axis} -" if e is None else f"{axis} {1e3 * e:+.2f} mm{'' if c else '!'}"
                 for axis, e, c in zip("xyz", com_err, com_cov, strict=True)
             )
+            cycles = sum(p.cycle_s for p in run.pushes)
             print(
                 f"{name} seed {seed}: m {100 * m_err:+.2f} %{'' if m_cov else '!'}  {shown}  "
-                f"(wall {wall:.0f} s; ! = outside the 95 % interval)",
+                f"(pushes' cycles {cycles:.0f} s, wall {wall:.0f} s; ! = outside the 95 % "
+                "interval)",
                 flush=True,
             )
     done = [r for r in rows if r is not None]

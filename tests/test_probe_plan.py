@@ -46,14 +46,26 @@ def test_a_face_out_of_reach_is_reported_and_a_probe_without_two_opposite_faces_
     assert "-y: out of reach (push start, tool cone 30 deg)" in plan.refusal()
 
 
+def test_a_tilting_tool_and_a_quarter_turn_reach_all_three_faces_of_the_monitor():
+    plan = plan_probe(object_scenario("monitor", "--object"))
+    assert plan.refusal() == "" and len(plan.pushable) == 3
+    assert plan.placement.yaw == pytest.approx(math.pi / 2)
+    assert max(f.tool_tilt for f in plan.pushable) > math.radians(5.0)
+    assert max(f.force for f in plan.pushable) < 0.8 * 30.0
+
+
 def test_a_base_that_would_roll_sideways_is_not_pushed_on_that_face():
     """The heart's sides rest on one lobe each, beside the push line: pushed there it rolls
-    (in the loop the slip check stopped it); its front face tips about a straight edge."""
+    (in the loop the slip check stopped it); its front tips about both lobes, its back
+    about its point. Turned a quarter, those two are the faces pushed along y."""
     plan = plan_probe(object_scenario("heart", "--object"), placement=PlanarPose(x=0.475))
     reasons = {f.face: f.reason for f in plan.faces}
     assert "mm beside the push line and roll sideways" in reasons["-y"]
     assert "mm beside the push line and roll sideways" in reasons["+y"]
     assert reasons["-x"] == ""
+    turned = plan_probe(object_scenario("heart", "--object"))
+    assert turned.placement.yaw == pytest.approx(math.pi / 2)
+    assert [f.face for f in turned.pushable] == ["-y", "+y"] and turned.refusal() == ""
 
 
 def test_a_push_above_the_force_cap_is_refused_with_the_force_it_needs():
@@ -69,7 +81,8 @@ def test_a_push_above_the_force_cap_is_refused_with_the_force_it_needs():
 
 def test_cli_plan_only_prints_the_plan_and_a_refusal_writes_nothing(tmp_path, capsys):
     out = tmp_path / "probe"
-    code = main(["probe", "--object", "monitor", "--plan-only", "--json", "--out", str(out)])
+    argv = ["probe", "--object", "monitor", "--tool-cone", "0", "--plan-only", "--json"]
+    code = main([*argv, "--out", str(out)])  # a horizontal tool reaches no side of it
     result = json.loads(capsys.readouterr().out)
     assert code == 1 and result["status"] == "refused"
     assert "no two opposite faces" in result["reason"]

@@ -152,14 +152,23 @@ def _shape_points(shape, n_circle: int = 720) -> np.ndarray:
 
 
 def _mesh_vertices_and_triangles(shape) -> tuple[np.ndarray, np.ndarray]:
-    from pydrake.geometry import ReadObjToTriangleSurfaceMesh
-
     path = shape.source().path()
     if path.suffix.lower() != ".obj":
         raise UsageError(f"object mesh {path}: only .obj meshes are supported")
-    mesh = ReadObjToTriangleSurfaceMesh(path, shape.scale3())
+    stat = path.stat()
+    return _read_obj(path, tuple(shape.scale3()), stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=32)
+def _read_obj(path: Path, scale: tuple, size: int, mtime_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    # Kept per file version, read-only, as the object parses are: planning a probe casts
+    # rays at one mesh many times.
+    from pydrake.geometry import ReadObjToTriangleSurfaceMesh
+
+    mesh = ReadObjToTriangleSurfaceMesh(path, np.array(scale))
     verts = np.array(mesh.vertices())
     tris = np.array([[t.vertex(i) for i in range(3)] for t in mesh.triangles()])
+    verts.flags.writeable = tris.flags.writeable = False
     return verts, tris
 
 

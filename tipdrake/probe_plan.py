@@ -23,9 +23,10 @@ is checked before anything moves:
 - eta against the floor the theta* watchdog can guarantee for the face
   (tipdrake.closed_loop.check_eta): raised to it with a note, or the face refused.
 
-The object's placement is searched along the line in front of the robot base: the one with
-the most pushable faces wins, and of those the one whose tool tilts least. A face that fails
-keeps its reason, so the plan can say what was left out and why. In simulation the model
+The object's placement is searched along the line in front of the robot base, as it is and
+turned a quarter: the one with the most pushable faces wins, and of those the one whose
+tool tilts least (the object unturned on a tie). A face that fails keeps its reason, so
+the plan can say what was left out and why. In simulation the model
 gives the object's mass for the force check; the safety monitor's cap holds in any case.
 """
 
@@ -69,8 +70,10 @@ FACE_DZ = 0.01  # m above and below the push point where the face's profile is r
 FACE_CURVATURE = 0.0005  # m, off a straight profile over +-FACE_DZ
 FACE_SLOPE = math.tan(math.radians(5.0))  # off upright
 PIVOT_SPAN_SLACK = 0.001  # m: the base's contact on the pivot line may end this short of it
-# Candidate placements: the object's model frame at x (m) in front of the base, y = 0.
+# Candidate placements: the object's model frame at x (m) in front of the base, y = 0,
+# turned by each yaw (rad): a face that cannot be pushed may be pushable turned a quarter.
 PLACEMENT_X = tuple(np.round(np.arange(0.35, 0.5501, 0.025), 3))
+PLACEMENT_YAW = (0.0, math.pi / 2)
 
 
 def parse_faces(text: str) -> tuple[str, ...]:
@@ -185,7 +188,9 @@ def plan_probe(
     """The best placement for pushing `faces` (or the one given), each face checked."""
     safety = safety or SafetyConfig()
     candidates = (
-        [placement] if placement is not None else [PlanarPose(x=float(x)) for x in PLACEMENT_X]
+        [placement]
+        if placement is not None
+        else [PlanarPose(x=float(x), yaw=yaw) for yaw in PLACEMENT_YAW for x in PLACEMENT_X]
     )
     best, best_score = None, None
     for pose in candidates:
@@ -196,7 +201,8 @@ def plan_probe(
             controller,
         )
         pushed = plan.pushable
-        score = (len(pushed), -sum(f.tool_tilt for f in pushed))
+        # whole degrees: a turned copy of a symmetric object is no better than the original
+        score = (len(pushed), -round(math.degrees(sum(f.tool_tilt for f in pushed))))
         if best_score is None or score > best_score:
             best, best_score = plan, score
     named = [f.setup.name for f in best.faces if f.setup is not None]
@@ -216,7 +222,7 @@ def _plan_face(
 ) -> FacePlan:
     scenario = copy.deepcopy(base)
     scenario.object_pose = copy.deepcopy(pose)
-    scenario.push_yaw = pose.yaw + FACE_YAWS[face]
+    scenario.push_yaw = FACE_YAWS[face]  # faces are named in W, whatever the yaw
     scenario.q0 = None
     plan = FacePlan(face, scenario)
     try:

@@ -64,19 +64,17 @@ class ProbeRun:
 
     def com_object(self) -> list[float | None]:
         """The estimated CoM in the object's model frame (the SDF's), for comparing with CAD:
-        a coordinate the pushes did not observe stays None."""
+        a model axis along a W axis the pushes did not observe stays None (a yaw other
+        than a quarter turn mixes the planar axes: both need observing)."""
         com = self.estimate.com if self.estimate is not None else [None, None, None]
         R, p = self.X_WO[:3, :3], self.X_WO[:3, 3]
         out: list[float | None] = [None, None, None]
         if com[2] is not None:
             out[2] = float(com[2] - p[2])
-        if com[0] is not None and com[1] is not None:
-            xy = R[:2, :2].T @ (np.array(com[:2], dtype=float) - p[:2])
-            out[0], out[1] = float(xy[0]), float(xy[1])
-        elif abs(R[0, 1]) < 1e-12:  # not yawed: each planar axis is the model's own
-            for i in (0, 1):
-                if com[i] is not None:
-                    out[i] = float(com[i] - p[i])
+        for i in (0, 1):  # model axis i is column i of R
+            used = [j for j in (0, 1) if abs(R[j, i]) > 1e-9]
+            if all(com[j] is not None for j in used):
+                out[i] = float(sum(R[j, i] * (com[j] - p[j]) for j in used))
         return out
 
 
