@@ -12,7 +12,8 @@ is checked before anything moves:
   through the CoM (tipdrake.objects.pivot_support), or the object rolls sideways as it
   tips (the side of a heart rests on one lobe);
 - reach: the push-start pose, and the pose at the end of the longest push (to theta*),
-  solved by IK with the tool allowed to tilt within `tool_cone` of horizontal. The ball's
+  solved by IK with the tool allowed to tilt within `tool_cone` of horizontal and every
+  joint JOINT_MARGIN inside its limits (differential IK sticks at a limit). The ball's
   contact normal is the face's whichever way the tool points, so a tilted tool pushes the
   same way and only reach changes;
 - the force: F_tip (tipdrake.mechanics.onset_verdict) at most FORCE_CAP_SHARE of the safety
@@ -66,6 +67,7 @@ OPPOSITE = {"-y": "+y", "+y": "-y", "-x": "+x", "+x": "-x"}
 DEFAULT_FACES = ("-y", "+y", "-x")
 TOOL_CONE = math.radians(30.0)  # the tool may tilt this far from horizontal
 FORCE_CAP_SHARE = 0.8
+JOINT_MARGIN = math.radians(5.0)  # every joint this far inside its limits, start and end
 FACE_DZ = 0.01  # m above and below the push point where the face's profile is read
 FACE_CURVATURE = 0.0005  # m, off a straight profile over +-FACE_DZ
 FACE_SLOPE = math.tan(math.radians(5.0))  # off upright
@@ -261,7 +263,9 @@ def _plan_face(
         )
         return plan
     try:
-        q0 = PushStartConfiguration(scenario, standoff=scenario.start_gap, tool_cone=tool_cone)
+        q0 = PushStartConfiguration(
+            scenario, standoff=scenario.start_gap, tool_cone=tool_cone, joint_margin=JOINT_MARGIN
+        )
     except UsageError:
         cone = math.degrees(tool_cone)
         plan.reason = f"out of reach (push start, tool cone {cone:.0f} deg)"
@@ -273,7 +277,7 @@ def _plan_face(
     p_start = setup.p_W_near_face - (FINGERTIP_RADIUS + scenario.start_gap) * u
     travel = scenario.start_gap + TravelToTilt(setup, setup.theta_star)
     try:
-        SolveFingertipIK(arm, fingertip, p_start + travel * u, R_WS, q0)
+        SolveFingertipIK(arm, fingertip, p_start + travel * u, R_WS, q0, joint_margin=JOINT_MARGIN)
     except UsageError:
         plan.reason = "the push leaves the arm's reach before theta*"
         return plan

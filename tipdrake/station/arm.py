@@ -122,13 +122,15 @@ def SolveFingertipIK(
     position_tol: float = 1e-5,
     orientation_tol: float = 1e-4,
     prefer_orientation: bool = False,
+    joint_margin: float = 0.0,
 ) -> np.ndarray:
     """Joint angles (6,) putting the fingertip at p_WF with the sensor frame within
     orientation_tol (rad) of R_WS.
 
     plant comes from MakeArmPlant. prefer_orientation: also pull the orientation towards
     R_WS, so a wide tolerance (a tool cone) is used only as far as reach needs it. Raises
-    UsageError when the pose is out of reach.
+    UsageError when the pose is out of reach. joint_margin (rad): keep every joint this far
+    inside its limits (differential IK cannot move a joint pressed against one).
     """
     ik = InverseKinematics(plant)
     tol = np.full(3, position_tol)
@@ -147,6 +149,9 @@ def SolveFingertipIK(
             plant.world_frame(), R_WS, plant.GetFrameByName(SENSOR_FRAME), RotationMatrix(), 1.0
         )
     q = ik.q()
+    if joint_margin > 0.0:
+        lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+        ik.prog().AddBoundingBoxConstraint(lo + joint_margin, hi - joint_margin, q)
     ik.prog().AddQuadraticErrorCost(np.eye(len(q)) * 1e-3, q_seed, q)
     ik.prog().SetInitialGuess(q, q_seed)
     result = Solve(ik.prog())

@@ -75,12 +75,14 @@ def PushStartConfiguration(
     standoff: float = 0.01,
     q_seed: np.ndarray | None = None,
     tool_cone: float = 0.0,
+    joint_margin: float = 0.0,
 ) -> np.ndarray:
     """q with the finger horizontal along the push, its ball `standoff` m behind the face.
 
     tool_cone > 0 (rad) lets the tool tilt up to that angle from horizontal where reach
     needs it: the ball's contact normal is the face's whatever the tool's direction, so the
     push is the same (the F/T reading is rotated into W with the measured orientation).
+    joint_margin: as for SolveFingertipIK.
     """
     setup = GetTippingSetup(scenario)
     plant, fingertip = MakeArmPlant(scenario)
@@ -90,9 +92,16 @@ def PushStartConfiguration(
     seed = np.asarray(q_seed, dtype=float)
     R_WS = PushOrientation(setup.push_direction_W)
     if tool_cone <= 0.0:
-        return SolveFingertipIK(plant, fingertip, p_WF, R_WS, seed)
+        return SolveFingertipIK(plant, fingertip, p_WF, R_WS, seed, joint_margin=joint_margin)
     return SolveFingertipIK(
-        plant, fingertip, p_WF, R_WS, seed, orientation_tol=tool_cone, prefer_orientation=True
+        plant,
+        fingertip,
+        p_WF,
+        R_WS,
+        seed,
+        orientation_tol=tool_cone,
+        prefer_orientation=True,
+        joint_margin=joint_margin,
     )
 
 
