@@ -58,7 +58,7 @@ def test_a_base_that_would_roll_sideways_is_not_pushed_on_that_face():
     """The heart's sides rest on one lobe each, beside the push line: pushed there it rolls
     (in the loop the slip check stopped it); its front tips about both lobes, its back
     about its point. Turned a quarter, those two are the faces pushed along y."""
-    plan = plan_probe(object_scenario("heart", "--object"), placement=PlanarPose(x=0.475))
+    plan = plan_probe(object_scenario("heart", "--object"), placement=PlanarPose(x=0.5))
     reasons = {f.face: f.reason for f in plan.faces}
     assert "mm beside the push line and roll sideways" in reasons["-y"]
     assert "mm beside the push line and roll sideways" in reasons["+y"]
