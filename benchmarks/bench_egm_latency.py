@@ -3,20 +3,23 @@
 A client process plays the robot: every cycle it sends an EgmRobot to a running EgmSession (its own
 reply thread, as in the station) and times until the EgmSensor reply is back. That round trip
 bounds the session's receive-to-reply time from above (it adds two loopback hops). Prints
-median, p99 and max; issue 6 asks for median < 0.5 ms and p99 < 2 ms on this machine.
+median, p99 and max against the targets (median < 0.5 ms, p99 < 2 ms); --record writes the
+median into docs/performance.md's headline figures and the README's copy.
 
-    /work/venv/bin/python benchmarks/bench_egm_latency.py [--messages 2000] [--cycle-ms 4]
+    python benchmarks/bench_egm_latency.py [--messages 2000] [--cycle-ms 4] [--record]
 """
 
 import argparse
 import multiprocessing
 import socket
 import time
+from pathlib import Path
 
 import numpy as np
 
 from tipdrake.hardware.egm_messages import decode_sensor_message, encode_robot_message
 from tipdrake.hardware.egm_session import EgmSession, EgmSessionConfig
+from tipdrake.reproduce.readme import record_headline, update_headline
 
 
 def _robot(address: tuple[str, int], messages: int, cycle_s: float, out) -> None:
@@ -57,6 +60,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--messages", type=int, default=2000)
     parser.add_argument("--cycle-ms", type=float, default=4.0)
+    parser.add_argument("--record", action="store_true", help="write the headline figure")
     args = parser.parse_args()
     latencies_ms = measure(args.messages, args.cycle_ms * 1e-3) * 1e3
     median, p99 = np.percentile(latencies_ms, [50, 99])
@@ -65,6 +69,13 @@ def main() -> None:
         f"median {median:.3f} ms, p99 {p99:.3f} ms, max {latencies_ms.max():.3f} ms "
         f"(targets: median < 0.5 ms, p99 < 2 ms)"
     )
+    if args.record:
+        repo = Path(__file__).resolve().parents[1]
+        performance = repo / "docs" / "performance.md"
+        figure = f"median {median:.2f} ms (p99 {p99:.2f} ms), this machine"
+        record_headline(performance, "EGM receive-to-reply", figure)
+        update_headline(repo / "README.md", performance)
+        print(f"recorded in {performance} and README.md")
 
 
 if __name__ == "__main__":
