@@ -142,3 +142,35 @@ def test_fingertip_mesh_resolution_re_meshes_the_fingertip():
     ) == pytest.approx(0.004)
     with pytest.raises(UsageError, match="fingertip_mesh_resolution"):
         MakeStation(LoadScenario(data="fingertip_mesh_resolution: 0.0"))
+
+
+FIXTURE = """
+object: box
+directives:
+- add_model:
+    name: fixture
+    file: package://tipdrake_models/objects/box.sdf
+- add_weld:
+    parent: world
+    child: fixture::box
+    X_PC:
+      translation: [0.95, 0.35, 0.0]
+"""
+
+
+def test_directives_add_models_to_the_simulated_scene_and_survive_a_yaml_round_trip():
+    from pydrake.common.yaml import yaml_dump_typed
+
+    scenario = LoadScenario(data=FIXTURE)
+    assert len(scenario.directives) == 2
+    station = MakeStation(scenario)
+    plant = station.GetSubsystemByName("plant")
+    assert plant.HasModelInstanceNamed("fixture")
+    fixture = plant.GetBodyByName("box", plant.GetModelInstanceByName("fixture"))
+    context = plant.CreateDefaultContext()
+    np.testing.assert_allclose(
+        fixture.EvalPoseInWorld(context).translation(), [0.95, 0.35, 0.0], atol=1e-12
+    )
+    # The process camera's worker rebuilds the scene from the scenario's YAML.
+    again = LoadScenario(data=yaml_dump_typed(ResolveScenario(scenario)))
+    assert [d.add_model.name for d in again.directives if d.add_model] == ["fixture"]

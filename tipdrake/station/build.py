@@ -16,6 +16,7 @@ from pydrake.geometry import (
     MeshcatVisualizer,
 )
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
 )
@@ -126,6 +127,8 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
         set_mesh_resolution(
             scene_graph, plant, finger_geometries, scenario.fingertip_mesh_resolution
         )
+    if scenario.directives:
+        ProcessModelDirectives(ModelDirectives(directives=scenario.directives), plant, parser)
     robot_bodies = [plant.get_body(i) for m in (arm, tool) for i in plant.GetBodyIndices(m)]
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(robot_bodies))

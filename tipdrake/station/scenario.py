@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import (
     MultibodyPlantConfig,
 )
@@ -133,6 +134,9 @@ class Scenario:
     hardware: the real rig (tipdrake.hardware.config.HardwareConfig: EGM, Net F/T, tilt
     source, tool mass, limits, the run's eta and controller), which `tipdrake run` and
     MakeStation(..., hardware=True) use; unused in simulation.
+    directives: more models for the simulated scene in Drake's model-directive form
+    (fixtures, clutter, a camera mount), added after the arm, tool, table and object, with
+    package://tipdrake_models/ resolvable; their contact properties are their own.
     """
 
     object: str = "box"
@@ -152,6 +156,7 @@ class Scenario:
     ft_sensor: FtSensorConfig = field(default_factory=FtSensorConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
+    directives: list[ModelDirective] = field(default_factory=list)
 
     @property
     def push_direction_W(self) -> np.ndarray:
