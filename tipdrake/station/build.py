@@ -172,6 +172,8 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     if scenario.camera.enabled:
         add_camera(builder, plant, scene_graph, scenario)
     if meshcat is not None:
+        # One illustration visualizer, not ApplyVisualizationConfig: that adds LCM publishers
+        # and proximity, inertia and contact visualizers, which a replay would record too.
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat).set_name("meshcat_visualizer")
     diagram = builder.Build()
     diagram.set_name(f"tipdrake_station_{name}")
