@@ -4,13 +4,13 @@ A probe pushes several side faces of one object, each tipping it about the oppos
 edge (tipdrake.estimation.probe_fit turns the pushes into m and the 3-D CoM). Every push
 is checked before anything moves:
 
+- a pivot on the push line: the base's contact along the pivot line straddles the push line
+  through the CoM (tipdrake.objects.pivot_support), or the object rolls sideways as it
+  tips (the side of a heart rests on one lobe);
 - a flat face: the pushed face's profile in the push plane, read FACE_DZ above and below
   the push point, straight within FACE_CURVATURE and upright within FACE_SLOPE. The
   contact kinematics (the tilt from the fingertip's travel) and the safety monitor's slip
   check assume a flat upright face; on a curved one the slip check stops the push;
-- a pivot on the push line: the base's contact along the pivot line straddles the push line
-  through the CoM (tipdrake.objects.pivot_support), or the object rolls sideways as it
-  tips (the side of a heart rests on one lobe);
 - reach: the push-start pose, and the pose at the end of the longest push (to theta*),
   solved by IK with the tool allowed to tilt within `tool_cone` of horizontal and every
   joint JOINT_MARGIN inside its limits (differential IK sticks at a limit). The ball's
@@ -27,8 +27,8 @@ is checked before anything moves:
 The object's placement is searched along the line in front of the robot base, as it is and
 turned a quarter: the one with the most pushable faces wins, and of those the one whose
 tool tilts least (the object unturned on a tie). A face that fails keeps its reason, so
-the plan can say what was left out and why. In simulation the model
-gives the object's mass for the force check; the safety monitor's cap holds in any case.
+the plan can say what was left out and why. In simulation the model gives the object's
+mass for the force check; the safety monitor's cap holds in any case.
 """
 
 from __future__ import annotations
