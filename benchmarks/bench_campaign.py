@@ -41,7 +41,7 @@ import numpy as np
 from tipdrake.campaign.engine import run_local
 from tipdrake.campaign.plan import draw_spec
 from tipdrake.campaign.run_spec import prepare_trial, run_spec
-from tipdrake.reproduce.readme import record_headline, update_headline
+from tipdrake.reproduce.readme import publish_headline
 
 # main when the campaigns issue was filed
 BASELINE_REV = "42ce9af"
@@ -141,13 +141,10 @@ def main() -> None:
         trials = _fixed_campaign(args.seed, args.n, objects)
         ratio = _side_by_side(trials, objects, args.baseline)
         if args.record:
-            performance = REPO / "docs" / "performance.md"
-            record_headline(
-                performance,
+            publish_headline(
                 "campaign trials per core-hour",
                 f"{ratio:.2f}x on {len(trials)} trials (seed {args.seed}), side by side",
             )
-            update_headline(REPO / "README.md", performance)
     if args.scaling:
         specs = [spec for spec, _ in _fixed_campaign(args.seed, args.scaling, objects)]
         _scaling(specs, objects)

@@ -13,13 +13,12 @@ import argparse
 import multiprocessing
 import socket
 import time
-from pathlib import Path
 
 import numpy as np
 
 from tipdrake.hardware.egm_messages import decode_sensor_message, encode_robot_message
 from tipdrake.hardware.egm_session import EgmSession, EgmSessionConfig
-from tipdrake.reproduce.readme import record_headline, update_headline
+from tipdrake.reproduce.readme import publish_headline
 
 
 def _robot(address: tuple[str, int], messages: int, cycle_s: float, out) -> None:
@@ -70,11 +69,8 @@ def main() -> None:
         f"(targets: median < 0.5 ms, p99 < 2 ms)"
     )
     if args.record:
-        repo = Path(__file__).resolve().parents[1]
-        performance = repo / "docs" / "performance.md"
         figure = f"median {median:.2f} ms (p99 {p99:.2f} ms), this machine"
-        record_headline(performance, "EGM receive-to-reply", figure)
-        update_headline(repo / "README.md", performance)
+        performance = publish_headline("EGM receive-to-reply", figure)
         print(f"recorded in {performance} and README.md")
 
 

@@ -16,12 +16,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import time  # noqa: E402
-from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from tipdrake.estimation.estimate import estimate  # noqa: E402
-from tipdrake.reproduce.readme import record_headline, update_headline  # noqa: E402
+from tipdrake.reproduce.readme import publish_headline  # noqa: E402
 from tipdrake.synthetic import (  # noqa: E402
     SyntheticConfig,
     SyntheticObject,
@@ -49,11 +48,8 @@ def main() -> None:
         )
     ]
     if args.record:
-        repo = Path(__file__).resolve().parents[1]
-        performance = repo / "docs" / "performance.md"
         figure = f"{medians[0]:.1f} ms median (real-rig trial {medians[1]:.1f} ms), this machine"
-        record_headline(performance, "one full estimate of a 10 s, 500 Hz trial", figure)
-        update_headline(repo / "README.md", performance)
+        performance = publish_headline("one full estimate of a 10 s, 500 Hz trial", figure)
         print(f"recorded in {performance} and README.md")
 
 

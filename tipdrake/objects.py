@@ -309,17 +309,12 @@ def derive_tipping_setup(
     the push line through the CoM projection. push_height is measured from the table top
     (default: the paper's for catalogued objects, 90 % of the height for custom ones).
     """
-    from pydrake.math import RigidTransform
-
-    name, path, info = resolve_object(name_or_path)
+    name, _, info = resolve_object(name_or_path)
     u = np.asarray(push_direction_W, dtype=float)
     if abs(u[2]) > 1e-9 or np.linalg.norm(u) < 1e-9:
         raise UsageError("the push direction must be a non-zero horizontal vector")
     u = u / np.linalg.norm(u)
-    geometry = load_object_geometry(path)
-    p = np.asarray(X_WO.translation(), dtype=float).copy()
-    p[2] = table_z - resting_offset_z(geometry)
-    X_WO = RigidTransform(X_WO.rotation(), p)
+    geometry, X_WO = standing_pose(name_or_path, X_WO, table_z)
 
     pts_W = X_WO.multiply(geometry.collision_points_O().T).T
     p_WCm = X_WO.multiply(geometry.p_OCm)
@@ -375,7 +370,7 @@ def face_profile(setup: TippingSetup, X_WO, heights, name_or_path: str) -> list[
 
     X_WO as for derive_tipping_setup (its z is ignored: the object stands on the table).
     """
-    geometry, X_WO = _standing(setup, X_WO, name_or_path)
+    geometry, X_WO = standing_pose(name_or_path, X_WO, float(setup.pivot_point_W[2]))
     u = np.asarray(setup.push_direction_W, dtype=float)
     out = []
     for z in heights:
@@ -391,7 +386,7 @@ def pivot_support(setup: TippingSetup, X_WO, name_or_path: str) -> tuple[float, 
     of the pivot line. Tipping stays in the push plane only when the span straddles 0; a
     base that rests on the pivot line beside the push line (one lobe of a round base) rolls
     sideways onto its rim as it tips."""
-    geometry, X_WO = _standing(setup, X_WO, name_or_path)
+    geometry, X_WO = standing_pose(name_or_path, X_WO, float(setup.pivot_point_W[2]))
     pts = X_WO.multiply(geometry.collision_points_O().T).T
     table_z = float(setup.pivot_point_W[2])
     rel = pts[pts[:, 2] <= table_z + BOTTOM_TOLERANCE][:, :2] - setup.com_xy_W
@@ -400,12 +395,13 @@ def pivot_support(setup: TippingSetup, X_WO, name_or_path: str) -> tuple[float, 
     return float(lateral.min()), float(lateral.max())
 
 
-def _standing(setup: TippingSetup, X_WO, name_or_path: str):
-    """The object's parsed geometry and X_WO with the object standing on the table."""
+def standing_pose(name_or_path: str, X_WO, table_z: float):
+    """The object's parsed geometry and X_WO with its z replaced so that the object stands
+    on the table (lowest collision point at table_z)."""
     from pydrake.math import RigidTransform
 
     _, path, _ = resolve_object(name_or_path)
     geometry = load_object_geometry(path)
     p = np.asarray(X_WO.translation(), dtype=float).copy()
-    p[2] = float(setup.pivot_point_W[2]) - resting_offset_z(geometry)
+    p[2] = table_z - resting_offset_z(geometry)
     return geometry, RigidTransform(X_WO.rotation(), p)

@@ -19,9 +19,10 @@ import numpy as np
 from tipdrake.closed_loop import TrialConfig
 from tipdrake.estimation.probe_fit import ProbeEstimate, estimate_probe
 from tipdrake.experiments import TrialResult, run_trial
-from tipdrake.objects import load_object_geometry, resolve_object, resting_offset_z
+from tipdrake.objects import standing_pose
 from tipdrake.probe import Probe
 from tipdrake.probe_plan import ProbePlan, truth_com
+from tipdrake.station.placement import pose_transform
 from tipdrake.trial import Trial
 
 WIDTH_SD = 0.0005  # m, a ruler's 1 SD on the width between two opposite edges
@@ -108,15 +109,11 @@ def run_probe(
         trial.meta.object = f"{plan.object}, face {face.face}"
         trials.append(trial)
     first = pushed[0]
-    _, sdf_path, _ = resolve_object(first.scenario.object)
-    geometry = load_object_geometry(sdf_path)
-    pose = plan.placement
-    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-    X_WO = np.eye(4)
-    X_WO[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    z = first.scenario.table_top_z - resting_offset_z(geometry)
-    X_WO[:3, 3] = [pose.x, pose.y, z]
-    run.X_WO, run.com_object_truth = X_WO, np.asarray(geometry.p_OCm, dtype=float)
+    geometry, X_WO = standing_pose(
+        first.scenario.object, pose_transform(plan.placement), first.scenario.table_top_z
+    )
+    run.X_WO = X_WO.GetAsMatrix4()
+    run.com_object_truth = np.asarray(geometry.p_OCm, dtype=float)
     truth = {"mass": float(first.setup.mass), "com": truth_com(first.setup)}
     widths = plan.widths(width_sd, np.random.default_rng(seed))
     run.probe = Probe([""] * len(trials), trials, widths, plan.object, truth)

@@ -71,3 +71,13 @@ def record_headline(performance: Path, what: str, measured: str) -> None:
     rows[hits[0]] = " | ".join(cells)
     text = performance.read_text()
     performance.write_text(text.replace(block, "\n".join(rows)))
+
+
+def publish_headline(what: str, measured: str) -> Path:
+    """record_headline in the repository's docs/performance.md, then its copy in the README
+    (what a benchmark's --record does); returns the performance file."""
+    repo = Path(__file__).resolve().parents[2]
+    performance = repo / "docs" / "performance.md"
+    record_headline(performance, what, measured)
+    update_headline(repo / "README.md", performance)
+    return performance
