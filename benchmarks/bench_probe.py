@@ -1,14 +1,15 @@
 """`tipdrake probe` in simulation: accuracy and interval coverage of m and the 3-D CoM.
 
     python benchmarks/bench_probe.py [--objects box,flashlight,heart] [--seeds 3]
-        [--faces -y,+y,-x] [--mesh 0.004]
+        [--faces -y,+y,-x] [--mesh 0.004] [--tilt vision|truth]
 
 Each object is planned once (placement, faces, tool tilt) and probed with every seed: the
-full closed loop on each face (MPC, eta 0.1, the tag noise model on the tilt), then the
-joint fit. An object whose plan is refused is reported with the reason. Prints per probe
-the mass error, the CoM error per axis and whether the 95 % intervals cover the truth,
-each probe's summed push cycles and wall time, then the medians and the coverage over all
-probes.
+full closed loop on each face (MPC, eta 0.1; the tilt from camera0 along each push's pivot
+axis, or with --tilt truth the pose with the tag noise model), then the joint fit. An
+object whose plan is refused is reported with the reason. Prints per probe the mass
+error, the CoM error per axis and whether the 95 % intervals cover the truth, each
+probe's summed push cycles and wall time and each push's tilt error, then the medians and
+the coverage over all probes.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--faces", default="-y,+y,-x")
     parser.add_argument("--mesh", type=float, default=None, help="fingertip mesh (m)")
+    parser.add_argument("--tilt", choices=("vision", "truth"), default="vision")
     args = parser.parse_args()
     faces = parse_faces(args.faces)
     rows = []
@@ -42,7 +44,7 @@ def main() -> None:
             continue
         for seed in range(args.seeds):
             start = time.perf_counter()
-            run = run_probe(plan, seed=seed)
+            run = run_probe(plan, seed=seed, tilt=args.tilt)
             wall = time.perf_counter() - start
             est, truth = run.estimate, run.probe.truth if run.probe else None
             if est is None or not est.ok:
@@ -65,10 +67,11 @@ def main() -> None:
                 for axis, e, c in zip("xyz", com_err, com_cov, strict=True)
             )
             cycles = sum(p.cycle_s for p in run.pushes)
+            tilts = ", ".join(f"{p.face} {p.tilt} {np.degrees(p.tilt_rms):.2f}" for p in run.pushes)
             print(
                 f"{name} seed {seed}: m {100 * m_err:+.2f} %{'' if m_cov else '!'}  {shown}  "
-                f"(pushes' cycles {cycles:.0f} s, wall {wall:.0f} s; ! = outside the 95 % "
-                "interval)",
+                f"(pushes' cycles {cycles:.0f} s, wall {wall:.0f} s; tilt error, deg rms: "
+                f"{tilts}; ! = outside the 95 % interval)",
                 flush=True,
             )
     done = [r for r in rows if r is not None]

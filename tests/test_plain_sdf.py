@@ -1,6 +1,6 @@
 """A plain user SDF (no Drake tags, no tag visual) just works: the station gives its
-collision geometry rigid hydroelastic contact and a friction, `simulate` takes the tilt from
-its pose with the tag noise model and says so, and the estimate is accurate."""
+collision geometry rigid hydroelastic contact and a friction and its camera-side face a
+tag, `simulate` says so and reads the tilt from camera0, and the estimate is accurate."""
 
 from __future__ import annotations
 
@@ -46,19 +46,21 @@ def test_a_plain_sdf_gets_rigid_hydroelastic_contact_and_a_friction(plain_sdf):
     assert props.HasProperty("material", "coulomb_friction")
 
 
-def test_vision_tilt_on_an_object_without_a_tag_is_bad_input(plain_sdf, capsys):
-    assert main(["simulate", "--object", str(plain_sdf), "--tilt", "vision"]) == 2
+def test_vision_tilt_on_an_object_too_low_for_a_tag_is_bad_input(tmp_path, capsys):
+    slab = tmp_path / "slab.sdf"
+    slab.write_text(PLAIN.replace("0.29", "0.04").replace("0.145", "0.02"))
+    assert main(["simulate", "--object", str(slab), "--tilt", "vision"]) == 2
     err = capsys.readouterr().err.strip()
-    assert "has no AprilTag visual" in err and "--tilt truth" in err and "\n" not in err
+    assert "camera0 can see no tag" in err and "--tilt truth" in err and "\n" not in err
 
 
 @pytest.mark.slow
-def test_a_plain_sdf_simulates_with_the_truth_tilt_and_is_accurate(plain_sdf, capsys):
+def test_a_plain_sdf_simulates_with_the_stations_tag_and_is_accurate(plain_sdf, capsys):
     code = main(["simulate", "--object", str(plain_sdf), "--eta", "0.5", "--json"])
     captured = capsys.readouterr()
     result = json.loads(captured.out)
     assert code == 0, result
-    assert "has no AprilTag visual" in captured.err
+    assert "the station adds tag36h11 #0" in captured.err
     assert result["status"] == "ok" and not result["toppled"]
     for key in ("mass", "z_c"):
         assert abs(result["rel_error"][key]) < 0.03, result["rel_error"]

@@ -179,6 +179,22 @@ def test_tilt_age_column_round_trips_and_rejects_negative_ages(tmp_path):
         read_trial(csv_path)
 
 
+def test_rows_before_the_first_frame_have_no_age_and_still_write(tmp_path):
+    """Online, the tilt age is inf until the camera's first frame: those rows carry no
+    measurement (tag_visible 0), so the log writes them readable and the reader skips them."""
+    trial = make_trial(SyntheticObject(), SyntheticConfig(), seed=3)
+    trial.tilt_age = np.full(len(trial), 0.031)
+    trial.tag_visible = trial.fresh.copy()
+    trial.tilt_age[:4], trial.tag_visible[:4] = np.inf, False
+    csv_path, _ = write_trial(trial, tmp_path / "first_frames")
+    back = read_trial(csv_path)
+    np.testing.assert_array_equal(back.fresh, trial.fresh)
+    np.testing.assert_allclose(back.tilt_age[4:], 0.031)
+    trial.tag_visible[0] = True  # a fresh tilt with no age is a logging fault
+    with pytest.raises(ValueError, match="not finite on a row with a fresh tilt"):
+        write_trial(trial, tmp_path / "bad")
+
+
 def test_tool_mass_round_trips_and_is_optional(tmp_path, small_trial):
     assert small_trial.meta.tool_mass is None
     write_trial(small_trial, tmp_path / "plain")

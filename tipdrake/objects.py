@@ -26,6 +26,8 @@ TAG_SIZE = 0.04  # m, black-square edge (0.05 m plate, see models/objects/make_a
 TABLE_FRICTION = 0.6  # object-table Coulomb coefficient (effective pair value)
 CUSTOM_PUSH_HEIGHT_FRACTION = 0.9  # push height of a custom object, fraction of its height
 BOTTOM_TOLERANCE = 1e-4  # m: collision points this close to the lowest one touch the table
+TAG_PLATE = (0.05, 0.001, 0.05)  # m: the tag plate (x, thickness, z), as on the catalogue objects
+TAG_STANDOFF = 0.001  # m: plate centre off the surface (half its thickness plus a gap)
 
 
 @dataclass(frozen=True)
@@ -405,3 +407,33 @@ def standing_pose(name_or_path: str, X_WO, table_z: float):
     p = np.asarray(X_WO.translation(), dtype=float).copy()
     p[2] = table_z - resting_offset_z(geometry)
     return geometry, RigidTransform(X_WO.rotation(), p)
+
+
+def camera_tag_pose(setup: TippingSetup, X_WO, name_or_path: str, view_W: np.ndarray):
+    """X_OT: where a tag plate goes so that a camera looking along view_W (the pivot axis,
+    either way) sees it face on: on the object's face toward the camera, above the CoM
+    projection at the CoM's height (kept a plate's half edge clear of the table and the
+    top). None where that line of sight misses the object.
+
+    The plate's frame is the catalogue tags' as their camera sees them (x along the push
+    and y along the view for a camera looking along +pivot axis, z up at rest), so every tag
+    looks to its camera as the catalogue's do. A curved face gets a flat plate touching it
+    at the centre: the tag's tilt is the object's either way.
+    """
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    table_z = float(setup.pivot_point_W[2])
+    geometry, X_WO = standing_pose(name_or_path, X_WO, table_z)
+    half = TAG_PLATE[2] / 2
+    if setup.top_height - table_z < 2 * half + 2 * TAG_STANDOFF:
+        return None
+    z = float(np.clip(table_z + setup.z_c, table_z + half + TAG_STANDOFF, setup.top_height - half))
+    view = np.asarray(view_W, dtype=float)
+    side = float(np.sign(view @ setup.pivot_axis_W))
+    start = np.array([*(setup.com_xy_W - 10.0 * view[:2]), z])
+    entry = _entry(geometry, X_WO, start, view)
+    if entry is None:
+        return None
+    p_WT = start + (entry - TAG_STANDOFF) * view
+    R_WT = RotationMatrix(np.column_stack([side * setup.push_direction_W, view, [0.0, 0.0, 1.0]]))
+    return X_WO.inverse() @ RigidTransform(R_WT, p_WT)

@@ -3,9 +3,11 @@
 Each push is the full closed loop of `tipdrake simulate` (online estimator, MPC or constant
 speed, safety monitor) on the face's scenario. The pushes are sub-critical, so the object
 comes back to rest where it stood; each one starts from that rest pose in a fresh
-simulation. A push that topples the object ends the probe: the object is no longer where
-the plan put it. The trials are logged as an unknown object's would be: no planar CoM and
-no truth in their sidecars; the truth (from the model) goes in the probe set only.
+simulation. The tilt is camera0's by default, set up per push along that push's pivot
+axis on a tag facing it (the station adds one where the model has none there). A push
+that topples the object ends the probe: the object is no longer where the plan put it. The
+trials are logged as an unknown object's would be: no planar CoM and no truth in their
+sidecars; the truth (from the model) goes in the probe set only.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from tipdrake.experiments import TrialResult, run_trial
 from tipdrake.objects import standing_pose
 from tipdrake.probe import Probe
 from tipdrake.probe_plan import ProbePlan, truth_com
+from tipdrake.station.camera import camera_tag
 from tipdrake.station.placement import pose_transform
 from tipdrake.trial import Trial
 
@@ -37,10 +40,12 @@ class PushRecord:
     toppled: bool
     max_theta: float  # rad, the true maximum tilt
     tilt_rms: float  # rad, the logged tilt against the true one (what the estimator saw)
+    tilt: str = "truth"  # the tilt source: "vision" (camera0's tag) or "truth"
 
     def to_json(self) -> dict:
         return {
             "face": self.face,
+            "tilt": self.tilt,
             "status": self.status,
             "reason": self.reason,
             "cycle_s": self.cycle_s,
@@ -85,14 +90,25 @@ def run_probe(
     width_sd: float = WIDTH_SD,
     meshcat=None,
     progress: Callable[[int, str, float, str], None] | None = None,
+    tilt: str = "vision",
 ) -> ProbeRun:
-    """Push every pushable face of the plan, then fit m and the CoM jointly."""
+    """Push every pushable face of the plan, then fit m and the CoM jointly.
+
+    tilt "vision": camera0 along each push's pivot axis; a push whose tag camera0 cannot
+    see (camera_tag is None) takes the truth tilt and its record says so. "truth": the
+    object's pose with the tag noise model on every push.
+    """
     run = ProbeRun(plan)
     pushed = plan.pushable
     trials: list[Trial] = []
     for k, face in enumerate(pushed):
+        source = "vision" if tilt == "vision" and camera_tag(face.scenario) else "truth"
         config = TrialConfig(
-            scenario=face.scenario, eta=face.eta, controller=plan.controller, seed=seed + k
+            scenario=face.scenario,
+            eta=face.eta,
+            controller=plan.controller,
+            tilt=source,
+            seed=seed + k,
         )
 
         def show(t: float, phase: str, k=k, name=face.face) -> None:
@@ -100,7 +116,7 @@ def run_probe(
                 progress(k, name, t, phase)
 
         result, td, simulator = run_trial(config, meshcat=meshcat, progress=show)
-        run.pushes.append(_record(face.face, result, td, simulator))
+        run.pushes.append(_record(face.face, result, td, simulator, source))
         if result.toppled:
             return run
         trial = result.trial
@@ -121,7 +137,7 @@ def run_probe(
     return run
 
 
-def _record(face: str, result: TrialResult, td, simulator) -> PushRecord:
+def _record(face: str, result: TrialResult, td, simulator, tilt: str) -> PushRecord:
     log = td.truth_log.FindLog(simulator.get_context())
     return PushRecord(
         face=face,
@@ -131,6 +147,7 @@ def _record(face: str, result: TrialResult, td, simulator) -> PushRecord:
         toppled=result.toppled,
         max_theta=result.max_theta_true,
         tilt_rms=tilt_rms(result.trial, log.sample_times(), log.data()[0]),
+        tilt=tilt,
     )
 
 

@@ -395,7 +395,12 @@ def write_trial(trial: Trial, path: str | os.PathLike) -> tuple[Path, Path]:
     if trial.tag_visible is not None or not np.all(np.isfinite(trial.theta)):
         columns.append(("tag_visible", trial.fresh.astype(float)))
     if trial.tilt_age is not None:
-        columns.append(("tilt_age", trial.tilt_age))
+        # Rows before the first frame have no measurement and so no age (inf online); they
+        # are tag_visible = 0 rows, whose age the format ignores.
+        seen = np.isfinite(trial.tilt_age)
+        if not np.all(seen | ~trial.fresh):
+            raise ValueError("tilt_age is not finite on a row with a fresh tilt")
+        columns.append(("tilt_age", np.where(seen, trial.tilt_age, 0.0)))
     names = [c[0] for c in columns]
     table = np.column_stack([c[1] for c in columns])
     lines = [",".join(names + (["phase"] if trial.phase is not None else []))]

@@ -46,6 +46,14 @@ def register(subparsers) -> None:
     )
     p.add_argument("--controller", choices=("mpc", "constant"), default="mpc")
     p.add_argument(
+        "--tilt",
+        choices=("vision", "truth"),
+        default="vision",
+        help="vision (default): camera0 along each push's pivot axis reads a tag facing it "
+        "(the station adds one where the model has none); truth: the object's pose with the "
+        "tag noise model",
+    )
+    p.add_argument(
         "--tool-cone",
         type=float,
         default=30.0,
@@ -126,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             flush=True,
         )
 
-    run = run_probe(plan, args.seed, args.width_sd * 1e-3, meshcat, progress)
+    run = run_probe(plan, args.seed, args.width_sd * 1e-3, meshcat, progress, args.tilt)
     print(file=sys.stderr)
     if run.toppled:
         face = next(p.face for p in run.pushes if p.toppled)
@@ -167,7 +175,7 @@ def _report(run) -> str:
         state = p.status.upper() + (f" — {p.reason}" if p.reason else "")
         lines.append(
             f"push {p.face}: {state}, cycle {p.cycle_s:.1f} s, max tilt "
-            f"{math.degrees(p.max_theta):.1f} deg, tilt error "
+            f"{math.degrees(p.max_theta):.1f} deg, {p.tilt} tilt error "
             f"{math.degrees(p.tilt_rms):.2f} deg rms"
         )
     lines.append(probe_table(run.estimate, f"joint estimate: {run.plan.object}"))

@@ -102,25 +102,35 @@ def object_scenario(obj: str, flag: str):
 
 
 def _tilt_source(requested: str | None, scenario) -> str:
-    """--tilt as given; by default vision where the object carries a tag, else truth (with
-    a note), so any SDF runs. vision asked for an object without a tag is bad input: the
-    camera would see nothing to measure."""
+    """--tilt as given; by default vision. A model without a tag facing camera0 gets one from
+    the station (with a note), so any SDF is watched by the camera; where no plate fits
+    (too low, or the line of sight misses the object) the default falls back to truth with
+    a note, and vision asked for is bad input: the camera would see nothing to measure."""
     from tipdrake.objects import resolve_object
-    from tipdrake.station import has_tag
+    from tipdrake.station import camera_tag
 
     if requested == "truth":
         return requested
     _, sdf_path, _ = resolve_object(scenario.object)
-    if has_tag(sdf_path):
+    tag = camera_tag(scenario)
+    if tag is not None:
+        if tag.added:
+            p = tag.X_OT.translation()
+            print(
+                f"note: {Path(sdf_path).name} has no AprilTag facing camera0: the station adds "
+                f"tag36h11 #0 on its camera-side face at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m "
+                "in the model frame",
+                file=sys.stderr,
+            )
         return "vision"
     if requested == "vision":
         raise UsageError(
-            f"--tilt vision: {sdf_path} has no AprilTag visual (a visual named *apriltag); "
-            "use --tilt truth"
+            f"--tilt vision: camera0 can see no tag on {sdf_path} (none faces it, and the "
+            "object is too low or its camera-side face misses the line of sight); use --tilt truth"
         )
     print(
-        f"note: {Path(sdf_path).name} has no AprilTag visual: the tilt comes from the object's "
-        "pose with the tag noise model (--tilt truth)",
+        f"note: camera0 can see no tag on {Path(sdf_path).name}: the tilt comes from the "
+        "object's pose with the tag noise model (--tilt truth)",
         file=sys.stderr,
     )
     return "truth"

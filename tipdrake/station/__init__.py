@@ -36,7 +36,13 @@ from tipdrake.station.arm import (
     SolveFingertipIK,
 )
 from tipdrake.station.build import CHEAT_PORTS, MakeStation
-from tipdrake.station.camera import CameraIntrinsics, CameraPoseOf, DefaultCameraPose, has_tag
+from tipdrake.station.camera import (
+    CameraIntrinsics,
+    CameraPoseOf,
+    CameraTag,
+    DefaultCameraPose,
+    camera_tag,
+)
 from tipdrake.station.placement import GetTippingSetup, PushStartConfiguration, ResolveScenario
 from tipdrake.station.scenario import (
     CAMERA_RENDERERS,
@@ -75,5 +81,6 @@ __all__ = [
     "SolveFingertipIK",
     "TravelToTilt",
     "X_FLANGE_SENSOR",
-    "has_tag",
+    "CameraTag",
+    "camera_tag",
 ]

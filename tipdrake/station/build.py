@@ -35,7 +35,7 @@ from tipdrake.objects import (
     resolve_object,
 )
 from tipdrake.station.arm import OBJECT_MODEL, add_arm_and_tool, make_parser
-from tipdrake.station.camera import add_camera
+from tipdrake.station.camera import add_camera, add_camera_tag, camera_tag
 from tipdrake.station.contact import (
     complete_object_contact,
     object_friction,
@@ -114,6 +114,10 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     X_WO = resting_object_pose(scenario, geometry)
     plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO @ X_OB)
 
+    if scenario.camera.enabled:
+        tag = camera_tag(scenario)
+        if tag is not None and tag.added:
+            add_camera_tag(plant, object_body, X_OB, tag)
     object_geometries = plant.GetCollisionGeometriesForBody(object_body)
     if not object_geometries:
         raise UsageError(f"{sdf_path}: the object has no collision geometry to push on")

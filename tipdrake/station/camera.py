@@ -5,17 +5,24 @@ Drake's RgbdSensor renders on the simulation's thread ("inline"); the "process" 
 plant, and a worker process on another core renders in parallel with the same schedule.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import (
+    Box,
     ClippingRange,
     ColorRenderCamera,
     DepthRange,
     DepthRenderCamera,
+    GeometryInstance,
+    MakePhongIllustrationProperties,
     MakeRenderEngineVtk,
+    PerceptionProperties,
     RenderCameraCore,
     RenderEngineVtkParams,
+    Rgba,
     Role,
     SceneGraph,
 )
@@ -30,15 +37,19 @@ from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
 
 from tipdrake.errors import UsageError
 from tipdrake.objects import (
+    TAG_PLATE,
+    camera_tag_pose,
     load_object_geometry,
+    models_dir,
     resolve_object,
 )
 from tipdrake.station.arm import make_parser
-from tipdrake.station.placement import resting_object_pose, with_object_pose
+from tipdrake.station.placement import GetTippingSetup, resting_object_pose, with_object_pose
 from tipdrake.station.scenario import CAMERA_RENDERERS, CameraConfig, Scenario
 from tipdrake.systems.parallel_camera import CaptureTime, ProcessCamera
 
 RENDERER = "vtk"
+TAG_TEXTURE = "tag36h11_0.png"  # in models/objects: the catalogue tags' image (TAG_ID)
 
 
 def CameraIntrinsics(camera: CameraConfig) -> tuple[float, float, float, float]:
@@ -47,21 +58,35 @@ def CameraIntrinsics(camera: CameraConfig) -> tuple[float, float, float, float]:
     return info.focal_x(), info.focal_y(), info.center_x(), info.center_y()
 
 
+# m: a camera this much farther from the robot base on one side of the object is on the
+# better side; closer than that, the +pivot-axis side (the catalogue tags' side) is kept.
+SIDE_TIE = 0.05
+
+
+def camera_view_axis(scenario: Scenario) -> np.ndarray:
+    """The direction camera0 looks along: the pivot axis, from the object's side farther
+    from the robot base (the arm reaches the object from the base and would block the
+    near side's view), the +pivot-axis side on a near tie."""
+    setup = GetTippingSetup(with_object_pose(scenario))
+    axis = np.asarray(setup.pivot_axis_W, dtype=float)
+    base = scenario.robot_base.GetDeterministicValue().translation()[:2]
+    p = np.asarray(setup.com_xy_W, dtype=float)
+    reach = [np.linalg.norm(p - s * scenario.camera.distance * axis[:2] - base) for s in (1, -1)]
+    return -axis if reach[1] > reach[0] + SIDE_TIE else axis
+
+
 def DefaultCameraPose(scenario: Scenario, p_W_target: np.ndarray) -> RigidTransform:
-    """X_WC looking along the pivot axis at p_W_target from camera.distance (x right, y down)."""
-    u = scenario.push_direction_W
-    axis = np.cross([0.0, 0.0, 1.0], u)
-    R_WC = RotationMatrix(np.column_stack([u, np.cross(axis, u), axis]))
-    return RigidTransform(R_WC, p_W_target - scenario.camera.distance * axis)
+    """X_WC looking along the pivot axis (camera_view_axis) at p_W_target from
+    camera.distance, image x along the push seen from that side, y down."""
+    view = camera_view_axis(scenario)
+    side = float(np.sign(view @ np.cross([0.0, 0.0, 1.0], scenario.push_direction_W)))
+    u = np.asarray(scenario.push_direction_W, dtype=float)
+    R_WC = RotationMatrix(np.column_stack([side * u / np.linalg.norm(u), [0, 0, -1.0], view]))
+    return RigidTransform(R_WC, p_W_target - scenario.camera.distance * view)
 
 
-def has_tag(sdf_path) -> bool:
-    """Whether the object SDF carries an AprilTag visual (a visual named `*apriltag`)."""
-    return tag_position_in_object(sdf_path) is not None
-
-
-def tag_position_in_object(sdf_path) -> np.ndarray | None:
-    """p_OT: where the object's `*apriltag` perception visual sits in its model frame O.
+def own_tag_pose(sdf_path) -> RigidTransform | None:
+    """X_OT: where the object's `*apriltag` perception visual sits in its model frame O.
 
     The object is parsed on its own (a few ms) so that the camera pose is a function of the
     scenario alone: the trial's TagTilt needs the very X_WC the station renders from.
@@ -78,13 +103,50 @@ def tag_position_in_object(sdf_path) -> np.ndarray | None:
     frame_id = plant.GetBodyFrameIdOrThrow(body_index)
     for geometry_id in inspector.GetGeometries(frame_id, Role.kPerception):
         if inspector.GetName(geometry_id).endswith("apriltag"):
-            return X_OB.multiply(inspector.GetPoseInFrame(geometry_id).translation())
+            return X_OB @ inspector.GetPoseInFrame(geometry_id)
     return None
+
+
+@dataclass(frozen=True)
+class CameraTag:
+    """The tag camera0 looks at: X_OT in the object's model frame, and whether the station
+    adds it (the model's own tag does not face the camera, or the model has none)."""
+
+    X_OT: RigidTransform
+    added: bool
+
+
+# The model's own tag serves when its plate normal is this close to the camera axis.
+FACING_COS = np.cos(np.radians(10.0))
+
+
+def camera_tag(scenario: Scenario) -> CameraTag | None:
+    """The tag that camera0, looking along the pivot axis, sees: the model's own where it
+    faces the camera, else a plate the station adds on the camera-side face
+    (objects.camera_tag_pose), so any SDF and any push direction can be watched. None when
+    neither exists (the line of sight misses the object, or it is too low for a plate).
+    """
+    scenario = with_object_pose(scenario)
+    _, sdf_path, _ = resolve_object(scenario.object)
+    geometry = load_object_geometry(sdf_path)
+    X_WO = resting_object_pose(scenario, geometry)
+    setup = GetTippingSetup(scenario)
+    view = camera_view_axis(scenario)
+    X_OT = own_tag_pose(sdf_path)
+    if X_OT is not None:
+        # The plate's normal is its thin axis: y in the catalogue tags' frame.
+        n_W = X_WO.rotation().multiply(X_OT.rotation().col(1))
+        p_WT = X_WO.multiply(X_OT.translation())
+        toward_camera = (p_WT - X_WO.multiply(geometry.p_OCm)) @ view < 0
+        if abs(n_W @ view) > FACING_COS and toward_camera:
+            return CameraTag(X_OT, added=False)
+    X_OT = camera_tag_pose(setup, X_WO, scenario.object, view)
+    return None if X_OT is None else CameraTag(X_OT, added=True)
 
 
 def CameraPoseOf(scenario: Scenario) -> RigidTransform:
     """X_WC of camera0 as MakeStation places it: scenario.camera.X_WC when given, otherwise
-    DefaultCameraPose aimed at the object's tag (its CoM when it has no `*apriltag` visual).
+    DefaultCameraPose aimed at the tag camera0 sees (camera_tag; the CoM when there is none).
 
     Whoever interprets camera0's images (TagTilt's pivot axis in the camera frame) must use
     this same pose, so it is computed here once, from the scenario alone.
@@ -94,9 +156,27 @@ def CameraPoseOf(scenario: Scenario) -> RigidTransform:
     scenario = with_object_pose(scenario)
     _, sdf_path, _ = resolve_object(scenario.object)
     geometry = load_object_geometry(sdf_path)
-    p_OT = tag_position_in_object(sdf_path)
+    tag = camera_tag(scenario)
     X_WO = resting_object_pose(scenario, geometry)
-    return DefaultCameraPose(scenario, X_WO.multiply(geometry.p_OCm if p_OT is None else p_OT))
+    p_OT = geometry.p_OCm if tag is None else tag.X_OT.translation()
+    return DefaultCameraPose(scenario, X_WO.multiply(p_OT))
+
+
+def add_camera_tag(plant, body, X_OB: RigidTransform, tag: CameraTag) -> None:
+    """Register the station's tag plate on the object body: the tag36h11 texture for the
+    camera, and a dark stand-in for Meshcat (which shows no textures), as the catalogue
+    models carry theirs."""
+    shape = Box(*TAG_PLATE)
+    X_BT = X_OB.inverse() @ tag.X_OT
+    seen = GeometryInstance(X_BT, shape, "station_apriltag")
+    perception = PerceptionProperties()
+    perception.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))
+    perception.AddProperty("phong", "diffuse_map", str(models_dir() / "objects" / TAG_TEXTURE))
+    seen.set_perception_properties(perception)
+    plant.RegisterVisualGeometry(body, seen)
+    marker = GeometryInstance(X_BT, shape, "station_apriltag_marker")
+    marker.set_illustration_properties(MakePhongIllustrationProperties([0.05, 0.05, 0.05, 1]))
+    plant.RegisterVisualGeometry(body, marker)
 
 
 def validate_camera(camera: CameraConfig) -> None:
