@@ -154,10 +154,44 @@ def _fit_label(est: Estimate, name: str, r) -> str:
     return f"{name}: m={r.mass:.3f} kg, z_c={100 * r.z_c:.2f} cm, {theta}"
 
 
-def plot_probe(est, probe, path: str | os.PathLike, title: str = ""):
-    """A probe set from above: each tipped edge (an arrow for its push), the estimated CoM
-    with its 95 % ellipse, and the truth when known."""
-    fig, ax = plt.subplots(figsize=(6, 5.5))
+def plot_probe(est, probe, path: str | os.PathLike, title: str = "") -> Path:
+    """Write probe_figure(est, probe, title) to path (PNG)."""
+    return save_figure(probe_figure(est, probe, title), path)
+
+
+def probe_figure(est, probe, title: str = ""):
+    """A probe set in three parts: from above, each tipped edge (an arrow for its push), the
+    estimated CoM with its 95 % ellipse and the truth; from the side, in the plane of the
+    first push, the CoM's height with its ellipse and each push's own z_c, and a line from
+    each edge in that plane to the CoM (its angle from vertical is the edge's theta*); and a
+    table of every edge's toppling angle. The stability profile reads at a glance."""
+    fig = plt.figure(figsize=(11, 7.5))
+    grid = fig.add_gridspec(2, 2, height_ratios=[3, 1])
+    top, side = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])
+    _probe_top_view(top, est, probe)
+    _probe_side_view(side, est, probe)
+    _probe_table(fig.add_subplot(grid[1, :]), est, probe)
+    heading = title or "probe"
+    if est.ok:
+        heading += f": m {est.mass:.3f} kg" + (
+            "" if est.com[2] is None else f", CoM z {1e3 * est.com[2]:.1f} mm"
+        )
+    else:
+        heading += f": {est.status} ({est.reason})"
+    fig.suptitle(heading)
+    fig.tight_layout()
+    return fig
+
+
+def _ellipse(center: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """(2, 100) points of the 95 % ellipse of a 2-D normal: sqrt(chi2(2, 0.95)) = 2.448 SDs."""
+    vals, vecs = np.linalg.eigh(cov)
+    t = np.linspace(0, 2 * np.pi, 100)
+    ring = vecs @ (2.448 * np.sqrt(np.maximum(vals, 0))[:, None] * [np.cos(t), np.sin(t)])
+    return np.asarray(center)[:, None] + ring
+
+
+def _probe_top_view(ax, est, probe) -> None:
     for k, trial in enumerate(probe.trials):
         g = trial.meta.geometry()
         p, a, u = g.pivot_point, g.axis, g.push_direction
@@ -169,31 +203,88 @@ def plot_probe(est, probe, path: str | os.PathLike, title: str = ""):
             xytext=((p[0] - 0.04 * u[0]) * 1e3, (p[1] - 0.04 * u[1]) * 1e3),
             arrowprops={"arrowstyle": "->", "color": "0.4"},
         )
-        theta = est.trials[k]["theta_star"]
-        label = f"trial {k}" + ("" if theta is None else f": θ* {np.rad2deg(theta):.1f}°")
-        ax.text(p[0] * 1e3, p[1] * 1e3, label, fontsize=8)
+        ax.text(p[0] * 1e3, p[1] * 1e3, f"edge {k}", fontsize=8)
     if est.ok and est.com[0] is not None and est.com[1] is not None:
-        cx, cy = est.com[0], est.com[1]
-        cov = est.cov[1:3, 1:3]
-        vals, vecs = np.linalg.eigh(cov)
-        t = np.linspace(0, 2 * np.pi, 100)
-        # 95 % of a 2-D normal lies inside sqrt(chi2(2, 0.95)) = 2.448 SDs.
-        ring = vecs @ (2.448 * np.sqrt(np.maximum(vals, 0))[:, None] * [np.cos(t), np.sin(t)])
-        ax.plot((cx + ring[0]) * 1e3, (cy + ring[1]) * 1e3, color="black", lw=1)
-        ax.plot(cx * 1e3, cy * 1e3, "k+", ms=10, label="estimated CoM (95 % ellipse)")
+        ring = _ellipse(np.array(est.com[:2]), est.cov[1:3, 1:3])
+        ax.plot(ring[0] * 1e3, ring[1] * 1e3, color="black", lw=1)
+        ax.plot(est.com[0] * 1e3, est.com[1] * 1e3, "k+", ms=10, label="CoM (95 % ellipse)")
     if probe.truth is not None:
         tx, ty = probe.truth["com"][:2]
         ax.plot(tx * 1e3, ty * 1e3, "x", color="tab:green", ms=8, label="truth")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (mm, W)")
     ax.set_ylabel("y (mm, W)")
-    heading = title or "probe"
-    if est.ok:
-        heading += f": m {est.mass:.3f} kg" + (
-            "" if est.com[2] is None else f", CoM z {1e3 * est.com[2]:.1f} mm"
-        )
-    ax.set_title(heading)
+    ax.set_title("from above: the tipped edges", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    return save_figure(fig, path)
+
+
+def _probe_side_view(ax, est, probe) -> None:
+    """The plane of the first push: the W axis it runs along, against height."""
+    u0 = probe.trials[0].meta.geometry().push_direction
+    i = int(np.argmax(np.abs(u0[:2])))
+    name = "xy"[i]
+    if est.ok and est.com[2] is not None:
+        c = est.com[i]
+        for k, trial in enumerate(probe.trials):
+            g = trial.meta.geometry()
+            if abs(g.push_direction[i]) < 0.99 or c is None:
+                continue  # an edge across this plane
+            ax.plot(g.pivot_point[i] * 1e3, 0.0, "^", color="tab:red", ms=9)
+            ax.plot([g.pivot_point[i] * 1e3, c * 1e3], [0.0, est.com[2] * 1e3], color="0.6", lw=1)
+            ax.text(g.pivot_point[i] * 1e3, -6.0, f"edge {k}", fontsize=8, ha="center", va="top")
+        per_push = est.consistency.get("per_push", [])
+        for row in per_push:
+            z, se = row["com_z"], row["se"]
+            x = c if c is not None else 0.0
+            ax.errorbar(
+                x * 1e3,
+                z * 1e3,
+                yerr=1.96 * se * 1e3,
+                fmt=".",
+                color="tab:blue",
+                alpha=0.5,
+                capsize=3,
+            )
+        if per_push:
+            ax.plot([], [], ".", color="tab:blue", label="each push's z_c (95 %)")
+        if c is not None:
+            ring = _ellipse(np.array([c, est.com[2]]), est.cov[np.ix_([1 + i, 3], [1 + i, 3])])
+            ax.plot(ring[0] * 1e3, ring[1] * 1e3, color="black", lw=1)
+            lo, hi = est.com_ci95[2]
+            label = f"CoM (95 % ellipse; z {1e3 * lo:.1f} to {1e3 * hi:.1f} mm)"
+            ax.plot(c * 1e3, est.com[2] * 1e3, "k+", ms=10, label=label)
+    if probe.truth is not None:
+        t = probe.truth["com"]
+        ax.plot(t[i] * 1e3, t[2] * 1e3, "x", color="tab:green", ms=8, label="truth")
+    ax.axhline(0.0, color="0.3", lw=1)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(f"{name} (mm, W)")
+    ax.set_ylabel("z above the table (mm)")
+    ax.set_title(f"from the side, along {name}: the CoM height", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+
+
+def _probe_table(ax, est, probe) -> None:
+    ax.axis("off")
+    rows = []
+    for k, trial in enumerate(probe.trials):
+        g = trial.meta.geometry()
+        info = est.trials[k] if k < len(est.trials) else {}
+        theta, ci = info.get("theta_star"), info.get("theta_star_ci95")
+        rows.append(
+            [
+                f"edge {k}",
+                f"({1e3 * g.pivot_point[0]:.1f}, {1e3 * g.pivot_point[1]:.1f}) mm",
+                f"({g.push_direction[0]:+.2f}, {g.push_direction[1]:+.2f})",
+                "-" if theta is None else f"{np.rad2deg(theta):.2f}°",
+                "-" if ci is None else f"{np.rad2deg(ci[0]):.2f} … {np.rad2deg(ci[1]):.2f}°",
+                info.get("status", "-"),
+            ]
+        )
+    columns = ["edge", "pivot point (W)", "push direction", "θ*", "θ* 95 % CI", "status"]
+    table = ax.table(cellText=rows, colLabels=columns, loc="center", cellLoc="center")
+    table.auto_set_font_size(False)
+    table.set_fontsize(9)
+    table.scale(1.0, 1.3)
