@@ -14,7 +14,6 @@ import json
 import math
 import queue
 import re
-import socket
 import subprocess
 import sys
 import threading
@@ -23,6 +22,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from loopback_rig import (
+    free_udp_ports,
+    hardware_yaml,
+    tilt_publisher,
+)
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -45,45 +49,10 @@ from tipdrake.hardware.udp_tilt import (
 from tipdrake.objects import models_dir
 from tipdrake.station import GetTippingSetup, GetToolMass, LoadScenario, ResolveScenario, Scenario
 
-HARDWARE_YAML = models_dir() / "scenarios" / "hardware.yaml"
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _free_udp_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
-# The emulators run as threads of the test's process, so the run's own work (building the
-# diagram, the fits) can stall them for longer than the real arm's 0.1 s comm timeout and
-# turn a test about something else into a timeout; the tests give the link this much slack.
-TEST_COMM_TIMEOUT_S = 1.0
 RIG_TIME_SCALE = 0.25  # plant time per wall second for the full trial (module docstring)
-
-
-def _hardware_yaml(tmp_path: Path, egm: int, netft: int, tilt: int, extra: str = "") -> Path:
-    """models/scenarios/hardware.yaml on free ports, with TEST_COMM_TIMEOUT_S as the EGM
-    comm timeout and the F/T staleness limit (plus `extra` appended to its hardware
-    section, which ends the file)."""
-    text = HARDWARE_YAML.read_text()
-    for old, new in (
-        ("port: 6510 ", f"port: {egm} "),
-        ("port: 49152", f"port: {netft}"),
-        ("comm_timeout_s: 0.1", f"comm_timeout_s: {TEST_COMM_TIMEOUT_S}"),
-        ("ft_stale_s: 0.1", f"ft_stale_s: {TEST_COMM_TIMEOUT_S}"),
-    ):
-        assert old in text
-        text = text.replace(old, new)
-    assert "port: 6600" in text
-    text = text.replace("port: 6600", f"port: {tilt}")
-    path = tmp_path / "hardware.yaml"
-    path.write_text(text + "".join(f"  {line}\n" for line in extra.splitlines() if line))
-    return path
 
 
 # -- the tilt stream ----------------------------------------------------------------------------
@@ -149,8 +118,8 @@ def test_udp_tilt_source_outputs_theta_visibility_and_age_on_loopback():
 
 
 def test_dry_run_with_nothing_listening_refuses_with_one_line(tmp_path, capsys):
-    egm, netft, tilt = _free_udp_ports(3)
-    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    egm, netft, tilt = free_udp_ports(3)
+    path = hardware_yaml(tmp_path, egm, netft, tilt)
     text = path.read_text().replace("first_message_timeout_s: 5.0", "first_message_timeout_s: 1.0")
     path.write_text(text)
     start = time.monotonic()
@@ -163,28 +132,16 @@ def test_dry_run_with_nothing_listening_refuses_with_one_line(tmp_path, capsys):
     assert "EGM" in result["reason"]
 
 
-def _tilt_publisher(port: int, stop: threading.Event) -> threading.Thread:
-    def run():
-        sender = UdpTiltSender("127.0.0.1", port)
-        while not stop.wait(1 / 30):
-            sender.send(0.0, True)
-        sender.close()
-
-    thread = threading.Thread(target=run, daemon=True)
-    thread.start()
-    return thread
-
-
 @pytest.mark.parametrize("offset_deg", [0.0, 2.0])
 def test_dry_run_checks_joints_against_q0_and_never_moves_the_arm(tmp_path, capsys, offset_deg):
-    egm, netft, tilt = _free_udp_ports(3)
-    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    egm, netft, tilt = free_udp_ports(3)
+    path = hardware_yaml(tmp_path, egm, netft, tilt)
     q0 = np.asarray(LoadHardwareScenario(str(path)).q0)
     q_start = q0 + np.radians([offset_deg, 0, 0, 0, 0, 0])
     robot = EgmRobotEmulator(EgmEmulatorConfig(port=egm, q0=q_start.tolist()))
     sensor = NetFtEmulator(NetFtEmulatorConfig(port=netft), lambda t: np.zeros(6))
     stop = threading.Event()
-    publisher = _tilt_publisher(tilt, stop)
+    publisher = tilt_publisher(tilt, stop)
     robot.start()
     sensor.start()
     try:
@@ -205,8 +162,8 @@ def test_dry_run_checks_joints_against_q0_and_never_moves_the_arm(tmp_path, caps
 
 
 def test_bad_input_names_the_field_and_leaves_no_output_directory(tmp_path, capsys):
-    egm, netft, tilt = _free_udp_ports(3)
-    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    egm, netft, tilt = free_udp_ports(3)
+    path = hardware_yaml(tmp_path, egm, netft, tilt)
     text = path.read_text()
     assert "address: 127.0.0.1        # the sensor" in text
     path.write_text(text.replace("127.0.0.1        # the sensor", "no.such.invalid  # the sensor"))
@@ -226,8 +183,8 @@ def test_bad_input_names_the_field_and_leaves_no_output_directory(tmp_path, caps
 
 
 def test_a_refused_check_leaves_no_output_directory(tmp_path, capsys):
-    egm, netft, tilt = _free_udp_ports(3)
-    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    egm, netft, tilt = free_udp_ports(3)
+    path = hardware_yaml(tmp_path, egm, netft, tilt)
     text = path.read_text().replace("first_message_timeout_s: 5.0", "first_message_timeout_s: 0.2")
     path.write_text(text)
     out = tmp_path / "out"
@@ -242,14 +199,14 @@ def test_a_fault_mid_run_is_printed_with_its_reason_and_recorded_in_the_trial(tm
     sidecar records the fault."""
     from tipdrake.trial import read_meta
 
-    egm, netft, tilt = _free_udp_ports(3)
-    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    egm, netft, tilt = free_udp_ports(3)
+    path = hardware_yaml(tmp_path, egm, netft, tilt)
     q0 = np.asarray(LoadHardwareScenario(str(path)).q0)
     faults = EgmFaultInjection()
     robot = EgmRobotEmulator(EgmEmulatorConfig(port=egm, q0=q0.tolist(), faults=faults))
     sensor = NetFtEmulator(NetFtEmulatorConfig(port=netft), lambda t: np.zeros(6))
     stop = threading.Event()
-    publisher = _tilt_publisher(tilt, stop)
+    publisher = tilt_publisher(tilt, stop)
     out = tmp_path / "out"
 
     def silence_after_start() -> None:
@@ -341,8 +298,8 @@ def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, c
     from tipdrake.closed_loop import TrialConfig
     from tipdrake.experiments import run_trial
 
-    egm, netft, tilt = _free_udp_ports(3)
-    path = _hardware_yaml(tmp_path, egm, netft, tilt)
+    egm, netft, tilt = free_udp_ports(3)
+    path = hardware_yaml(tmp_path, egm, netft, tilt)
     path.write_text(path.read_text().replace("time_scale: 1.0", f"time_scale: {RIG_TIME_SCALE}"))
     hw = LoadHardwareScenario(str(path))
     box = LoadScenario(str(models_dir() / "scenarios" / "box.yaml"))
@@ -409,9 +366,9 @@ def test_full_trial_through_tipdrake_run_matches_the_pure_simulation(tmp_path, c
 
 def test_the_rig_declares_its_own_tool_mass(tmp_path):
     """The sidecar's tool_mass is the rig's when its scenario states one, else the model's."""
-    egm, netft, tilt = _free_udp_ports(3)
+    egm, netft, tilt = free_udp_ports(3)
     for extra, expected in (("", GetToolMass()), ("tool_mass: 0.35", 0.35)):
-        hw = LoadHardwareScenario(str(_hardware_yaml(tmp_path, egm, netft, tilt, extra)))
+        hw = LoadHardwareScenario(str(hardware_yaml(tmp_path, egm, netft, tilt, extra)))
         setup = GetTippingSetup(ResolveScenario(hw))
         meta = trial_meta(setup, hw.hardware.eta, None, hw.hardware.tool_mass)
         assert meta.tool_mass == pytest.approx(expected) and meta.truth is None
