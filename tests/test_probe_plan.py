@@ -54,6 +54,17 @@ def test_a_tilting_tool_and_a_quarter_turn_reach_all_three_faces_of_the_monitor(
     assert max(f.force for f in plan.pushable) < 0.8 * 30.0
 
 
+def test_reach_is_checked_along_the_push_not_only_at_its_ends():
+    """Turned a quarter at x 0.5 m, the monitor's front push is in reach at its start and at
+    theta*, but not 27 mm in, where differential IK stalled in the loop; the plan's own
+    placement avoids it."""
+    scenario = object_scenario("monitor", "--object")
+    plan = plan_probe(scenario, placement=PlanarPose(x=0.5, yaw=math.pi / 2))
+    reasons = {f.face: f.reason for f in plan.faces}
+    assert reasons["-x"].startswith("the push leaves the arm's reach 27 mm into its 215 mm")
+    assert reasons["-y"] == reasons["+y"] == ""
+
+
 def test_a_base_that_would_roll_sideways_is_not_pushed_on_that_face():
     """The heart's sides rest on one lobe each, beside the push line: pushed there it rolls
     (in the loop the slip check stopped it); its front tips about both lobes, its back

@@ -11,9 +11,10 @@ is checked before anything moves:
   the push point, straight within FACE_CURVATURE and upright within FACE_SLOPE. The
   contact kinematics (the tilt from the fingertip's travel) and the safety monitor's slip
   check assume a flat upright face; on a curved one the slip check stops the push;
-- reach: the push-start pose, and the pose at the end of the longest push (to theta*),
-  solved by IK with the tool allowed to tilt within `tool_cone` of horizontal and every
-  joint JOINT_MARGIN inside its limits (differential IK sticks at a limit). The ball's
+- reach: the push-start pose, solved by IK with the tool allowed to tilt within
+  `tool_cone` of horizontal, then PATH_SAMPLES poses along the longest push (to theta*)
+  with that start orientation, each seeded by the last as differential IK follows it, and
+  every joint JOINT_MARGIN inside its limits (differential IK sticks at a limit). The ball's
   contact normal is the face's whichever way the tool points, so a tilted tool pushes the
   same way and only reach changes;
 - the force: F_tip (tipdrake.mechanics.onset_verdict) at most FORCE_CAP_SHARE of the safety
@@ -66,6 +67,7 @@ FACE_YAWS = {"-y": math.pi / 2, "+y": -math.pi / 2, "-x": 0.0, "+x": math.pi}
 OPPOSITE = {"-y": "+y", "+y": "-y", "-x": "+x", "+x": "-x"}
 DEFAULT_FACES = ("-y", "+y", "-x")
 TOOL_CONE = math.radians(30.0)  # the tool may tilt this far from horizontal
+PATH_SAMPLES = 8  # IK checks along each push, start to theta* (a sample every 7-35 mm)
 FORCE_CAP_SHARE = 0.8
 JOINT_MARGIN = math.radians(5.0)  # every joint this far inside its limits, start and end
 FACE_DZ = 0.01  # m above and below the push point where the face's profile is read
@@ -276,11 +278,21 @@ def _plan_face(
     R_WS = arm.GetFrameByName(SENSOR_FRAME).CalcPoseInWorld(context).rotation()
     p_start = setup.p_W_near_face - (FINGERTIP_RADIUS + scenario.start_gap) * u
     travel = scenario.start_gap + TravelToTilt(setup, setup.theta_star)
-    try:
-        SolveFingertipIK(arm, fingertip, p_start + travel * u, R_WS, q0, joint_margin=JOINT_MARGIN)
-    except UsageError:
-        plan.reason = "the push leaves the arm's reach before theta*"
-        return plan
+    # Differential IK follows the push continuously from q0 with the start orientation: the
+    # whole way to theta* must stay in reach, the joint margin inside the limits (a reach
+    # at both ends is not enough: the monitor's front push at x 0.5 m stalls halfway).
+    q = q0
+    for s in np.linspace(0.0, 1.0, PATH_SAMPLES + 1)[1:]:
+        try:
+            q = SolveFingertipIK(
+                arm, fingertip, p_start + s * travel * u, R_WS, q, joint_margin=JOINT_MARGIN
+            )
+        except UsageError:
+            plan.reason = (
+                f"the push leaves the arm's reach {1e3 * s * travel:.0f} mm into its "
+                f"{1e3 * travel:.0f} mm travel to theta*"
+            )
+            return plan
     plan.tool_tilt = float(PushOrientation(u).InvertAndCompose(R_WS).ToAngleAxis().angle())
     scenario.q0 = np.asarray(q0).tolist()
     verdict = check_eta(TrialConfig(scenario=scenario, eta=eta, controller=controller))
