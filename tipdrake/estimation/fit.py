@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from tipdrake.estimation.segmentation import robust_sd
+from tipdrake.estimation.segmentation import median, robust_sd
 
 Z95 = 1.959964
 
@@ -171,7 +171,7 @@ def _warm_start(data: FitData, d: float, g: float, with_friction: bool):
     coef, *_ = np.linalg.lstsq(A, data.tau, rcond=None)
     resid = data.tau - A @ coef
     scale = max(robust_sd(resid), 1e-9 * max(1e-9, float(np.abs(data.tau).max())))
-    inliers = np.abs(resid - np.median(resid)) < 3.5 * scale
+    inliers = np.abs(resid - median(resid)) < 3.5 * scale
     if inliers.sum() < n_par + 5:
         inliers[:] = True
     coef, *_ = np.linalg.lstsq(A[inliers], data.tau[inliers], rcond=None)

@@ -14,13 +14,13 @@ rises and falls with the tilt as a latency does.
 
 The search is a coarse grid over [0, max_latency_s], a fine one around its best, and a
 parabola through the fine grid's best three points: each point is one interpolation and a
-small solve per model (with and without the arm's yield and the tag's scale), where a
-nonlinear solver's per-call overhead would cost more than the search.
+small solve per model (with and without the arm's yield and the tag's scale), each pass
+over its lags in one batch, where a nonlinear solver's per-call overhead would cost more
+than the search.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,23 +100,40 @@ def calibrate_latency(
     priors["scale"] = (0.0, (tag_noise / TAG_SCALE_SD) ** 2)
     terms = [(), ("scale",)] + ([("arm",), ("arm", "scale")] if push_grid is not None else [])
     models = _Models.of(terms, priors, len(curves) + 1)  # design: the curves and the zero
-    # Every lag tried is evaluated once for all models (one interpolation, a solve per
-    # model): the coarse pass, then each model's fine search around its best, which
-    # mostly share their lags.
-    cache: dict[int, tuple[list[float], list[int]]] = {}
+    # Every lag tried is evaluated once for all models, and each pass of the search in one
+    # batch (one interpolation and one stacked solve for all its lags and models): the
+    # coarse grid, then every model's fine grid around its best (they mostly share their
+    # lags), then each model's parabola vertex. numpy's per-call overhead, not arithmetic,
+    # is what a lag-by-lag loop would spend.
+    cache: dict[int, np.ndarray] = {}
 
-    def evaluate(lag: float) -> tuple[list[float], list[int]]:
-        key = round(lag * 1e9)
-        if key not in cache:
-            cache[key] = _misfit(tf - lag, y, t_grid, curves, models)
-        return cache[key]
+    def evaluate(lags: np.ndarray) -> np.ndarray:
+        """(L, M) rss of each model at each lag."""
+        keys = [round(lag * 1e9) for lag in lags]
+        todo = sorted({k for k in keys if k not in cache})
+        if todo:
+            rss = _misfits(tf[None, :] - np.array(todo)[:, None] * 1e-9, y, t_grid, curves, models)
+            cache.update(zip(todo, rss, strict=True))
+        return np.array([cache[k] for k in keys])
 
+    dof = len(tf) - models.mask.sum(axis=1)
     coarse = np.arange(0.0, max_latency_s + 0.5 * COARSE_STEP_S, COARSE_STEP_S)
-    table = np.array([evaluate(lag)[0] for lag in coarse])
-    fits = [
-        _refine(evaluate, coarse[int(np.argmin(table[:, k]))], k, max_latency_s)
-        for k in range(len(terms))
-    ]
+    table = evaluate(coarse)
+    half = round(0.5 * COARSE_STEP_S / FINE_STEP_S)  # the fine grid spans the coarse step
+    grids = []
+    for k in range(len(terms)):
+        lags = coarse[int(np.argmin(table[:, k]))] + FINE_STEP_S * np.arange(-half, half + 1)
+        grids.append(lags[(lags >= 0.0) & (lags <= max_latency_s)])
+    evaluate(np.concatenate(grids))
+    vertices = [_vertex(grid, evaluate(grid)[:, k]) for k, grid in enumerate(grids)]
+    best = evaluate(np.array([lag for lag, _ in vertices]))
+    fits = []
+    for k, (lag, curvature) in enumerate(vertices):
+        rss = float(best[k, k])
+        # rss(L) ~ rss_min + s^2 (L - L0)^2 / se^2, with s^2 the residual variance.
+        s2 = rss / max(int(dof[k]), 1)
+        se = float(np.sqrt(2.0 * s2 / curvature)) if curvature > 0 else float("inf")
+        fits.append((lag, se, rss, int(dof[k])))
     # A term costs the latency precision where the tag has nothing for it to correct: each
     # is kept when it explains what chance would not (a chi-square of one degree of freedom
     # at p = 0.05, in units of the fullest model's residual variance).
@@ -127,35 +144,17 @@ def calibrate_latency(
     return LatencyEstimate(float(lag), se, int(len(tf)))
 
 
-def _refine(
-    evaluate: Callable[[float], tuple[list[float], list[int]]],
-    best: float,
-    model: int,
-    max_latency_s: float,
-) -> tuple[float, float, float, int]:
-    """(latency, its SE, rss, dof) of a fine grid around `best` and a parabola through its
-    best three points, for the model at index `model` of what `evaluate` returns."""
-
-    def misfit(lag: float) -> tuple[float, int]:
-        rss, dof = evaluate(lag)
-        return rss[model], dof[model]
-
-    half = round(0.5 * COARSE_STEP_S / FINE_STEP_S)  # the fine grid spans the coarse step
-    lags = best + FINE_STEP_S * np.arange(-half, half + 1)
-    lags = lags[(lags >= 0.0) & (lags <= max_latency_s)]
-    rss = np.array([misfit(lag)[0] for lag in lags])
+def _vertex(lags: np.ndarray, rss: np.ndarray) -> tuple[float, float]:
+    """(lag, curvature) of a fine grid's misfit: its best lag moved to the vertex of the
+    parabola through its best three points; curvature NaN at the grid's edge."""
     i = int(np.argmin(rss))
-    lag, curvature = lags[i], np.nan
+    lag, curvature = float(lags[i]), float("nan")
     if 0 < i < len(lags) - 1:
         r0, r1, r2 = rss[i - 1 : i + 2]
         curvature = (r0 - 2.0 * r1 + r2) / FINE_STEP_S**2
         if curvature > 0:
-            lag = lags[i] + 0.5 * FINE_STEP_S * (r0 - r2) / (r0 - 2.0 * r1 + r2)
-    rss_best, dof = misfit(lag)
-    # rss(L) ~ rss_min + s^2 (L - L0)^2 / se^2, with s^2 the residual variance.
-    s2 = rss_best / max(dof, 1)
-    se = float(np.sqrt(2.0 * s2 / curvature)) if curvature > 0 else float("inf")
-    return float(lag), se, rss_best, dof
+            lag = float(lags[i] + 0.5 * FINE_STEP_S * (r0 - r2) / (r0 - 2.0 * r1 + r2))
+    return lag, float(curvature)
 
 
 @dataclass(frozen=True)
@@ -184,46 +183,46 @@ class _Models:
         return cls(mask, mean, weight, np.array([len(t) for t in terms]))
 
 
-def _misfit(
+def _misfits(
     t_capture: np.ndarray,
     y: np.ndarray,
     t_grid: np.ndarray,
     curves: np.ndarray,
     models: _Models,
-) -> tuple[list[float], list[int]]:
-    """Residual sums of squares of the tag against the kinematic tilt at the capture times,
-    and their degrees of freedom, per model: the standoff, compliance and zero corrections
-    fitted by linear least squares, with the models' optional terms, the tag's scale and
-    the arm's yield (the curves' last row). A tag that reads the tilt a few per cent low, as
-    through a camera off the pivot axis, would otherwise pass for a longer latency: it too
-    puts the tag below the kinematics while the tilt rises.
+) -> np.ndarray:
+    """(L, M) residual sums of squares of the tag against the kinematic tilt, per row of
+    capture times (L, F: one per lag tried) and per model: the standoff, compliance and
+    zero corrections fitted by linear least squares, with the models' optional terms, the
+    tag's scale and the arm's yield (the curves' last row). A tag that reads the tilt a few
+    per cent low, as through a camera off the pivot axis, would otherwise pass for a longer
+    latency: it too puts the tag below the kinematics while the tilt rises.
     curves: (K, G) kinematic tilt and its derivatives by its constants on the grid,
-    interpolated together (one search for all) and solved by normal equations, with each
-    model's ridges, whose penalty counts in its rss."""
+    interpolated together and solved by normal equations, with each model's ridges, whose
+    penalty counts in its rss."""
     j = np.clip(np.searchsorted(t_grid, t_capture), 1, len(t_grid) - 1)
     t0 = t_grid[j - 1]
     w = (t_capture - t0) / (t_grid[j] - t0)
-    v = curves[:, j - 1]
+    v = curves[:, j - 1]  # (K, L, F)
     v += (curves[:, j] - v) * w
-    r = y - v[0]
-    # One Gram matrix of every column serves all models, each solving its own sub-block:
-    # stacked, the absent columns an identity block, in one batched solve (a loop of small
-    # solves costs more in numpy's per-call overhead than the arithmetic).
-    A = np.vstack([v[1:3], np.ones_like(w), v[0], v[3:]])
-    G, b, rr = A @ A.T, A @ r, float(r @ r)
-    mask = models.mask
-    Gm = np.where(mask[:, :, None] & mask[:, None, :], G, 0.0)
+    r = y - v[0]  # (L, F)
+    # One Gram matrix per lag serves all models, each solving its own sub-block: stacked,
+    # the absent columns an identity block, in one batched solve.
+    A = np.concatenate([v[1:3], np.ones_like(w)[None], v[0:1], v[3:]])  # (C, L, F)
+    G = np.einsum("clf,dlf->lcd", A, A)
+    b = np.einsum("clf,lf->lc", A, r)
+    rr = np.einsum("lf,lf->l", r, r)
+    mask = models.mask  # (M, C)
+    pair = mask[:, :, None] & mask[:, None, :]
+    Gm = np.where(pair[None], G[:, None], 0.0)  # (L, M, C, C)
     ridge = np.where(mask, models.weight + 1e-12, 1.0)
-    bm = np.where(mask, b, 0.0)
-    lhs = Gm + ridge[:, :, None] * np.eye(len(b))
-    x = np.linalg.solve(lhs, (bm + models.weight * models.mean)[:, :, None])[:, :, 0]
+    bm = np.where(mask[None], b[:, None], 0.0)  # (L, M, C)
+    lhs = Gm + ridge[:, :, None] * np.eye(b.shape[1])
+    x = np.linalg.solve(lhs, (bm + models.weight * models.mean)[..., None])[..., 0]
     # |r - A x|^2 from the Gram matrix, plus the ridges' penalty.
     dx = np.where(mask, x - models.mean, 0.0)
-    rss = (
-        rr
-        - 2.0 * np.einsum("mk,mk->m", x, bm)
-        + np.einsum("mk,mkl,ml->m", x, Gm, x)
-        + np.einsum("mk,mk->m", models.weight, dx * dx)
+    return (
+        rr[:, None]
+        - 2.0 * np.einsum("lmk,lmk->lm", x, bm)
+        + np.einsum("lmk,lmkc,lmc->lm", x, Gm, x)
+        + np.einsum("mk,lmk->lm", models.weight, dx * dx)
     )
-    dof = len(r) - mask.sum(axis=1)
-    return rss.tolist(), dof.tolist()

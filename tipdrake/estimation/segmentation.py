@@ -23,10 +23,24 @@ _MAD_TO_SD = 1.4826
 STEADY_ACCEL = 0.005  # m/s^2
 
 
+def median(x: np.ndarray) -> float:
+    """The median of a 1-D array, as np.median gives it, by np.partition alone: np.median's
+    checks and dispatch cost more than the selection on the estimator's short arrays, and
+    one estimate takes some forty medians."""
+    x = np.asarray(x, dtype=float).ravel()
+    if x.size == 0 or np.isnan(x).any():
+        return float("nan")
+    k = x.size // 2
+    if x.size % 2:
+        return float(np.partition(x, k)[k])
+    low, high = np.partition(x, [k - 1, k])[k - 1 : k + 1]
+    return 0.5 * float(low + high)
+
+
 def robust_sd(x: np.ndarray) -> float:
     """Median absolute deviation scaled to a Gaussian standard deviation."""
     x = np.asarray(x)
-    return float(_MAD_TO_SD * np.median(np.abs(x - np.median(x))))
+    return float(_MAD_TO_SD * median(np.abs(x - median(x))))
 
 
 def white_noise_sd(x: np.ndarray) -> float:
