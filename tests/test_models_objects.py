@@ -111,6 +111,25 @@ def test_custom_object_without_collision_refused(tmp_path):
         derive_tipping_setup(str(path), RigidTransform())
 
 
+def test_a_model_that_cannot_stand_upright_is_refused_in_one_line(tmp_path, capsys):
+    """Its CoM outside its base: it would fall before any push, so it is bad input (exit 2),
+    named with the reason."""
+    from tipdrake.cli import main
+
+    text = CUSTOM.format(inertial=INERTIAL, extra="")
+    leaning = tmp_path / "leaning.sdf"
+    leaning.write_text(
+        text.replace("<pose>0.02 0.01 0.07 0 0 0</pose>", "<pose>0.2 0 0.07 0 0 0</pose>")
+    )
+    with pytest.raises(
+        UsageError, match="cannot stand upright: its CoM lies .* mm outside its base"
+    ):
+        derive_tipping_setup(str(leaning), RigidTransform())
+    assert main(["simulate", "--object", str(leaning), "--tilt", "truth"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot stand upright" in err and "\n" not in err
+
+
 def test_unknown_object_refused():
     with pytest.raises(UsageError, match="unknown object"):
         derive_tipping_setup("teapot", RigidTransform())

@@ -322,6 +322,7 @@ def derive_tipping_setup(
     p_WCm = X_WO.multiply(geometry.p_OCm)
     com_xy = p_WCm[:2]
     bottom = pts_W[pts_W[:, 2] <= table_z + BOTTOM_TOLERANCE]
+    _check_stands(name, bottom[:, :2], com_xy)
     d = float(((bottom[:, :2] - com_xy) @ u[:2]).max())
     if d <= 0:
         raise UsageError(f"{name}: the CoM projection is outside the base along the push")
@@ -352,6 +353,27 @@ def derive_tipping_setup(
         top_height=top,
         push_direction_W=u,
     )
+
+
+def _check_stands(name: str, base_xy: np.ndarray, com_xy: np.ndarray) -> None:
+    """UsageError unless the object stands upright on its own: its base touches the table
+    over an area (not a point or a line, on which it would roll or fall) and its CoM lies
+    over that area (the convex hull of the base's contact points)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(base_xy)
+    except (QhullError, ValueError):
+        raise UsageError(
+            f"{name}: cannot stand upright: its base touches the table at a point or along a "
+            "line"
+        ) from None
+    # Facets as n . p + c <= 0 inside: the CoM's largest signed distance to them.
+    outside = float((hull.equations[:, :2] @ com_xy + hull.equations[:, 2]).max())
+    if outside >= 0.0:
+        raise UsageError(
+            f"{name}: cannot stand upright: its CoM lies {1e3 * outside:.1f} mm outside its base"
+        )
 
 
 def _entry(geometry: ObjectModelGeometry, X_WO, start: np.ndarray, u: np.ndarray) -> float | None:
