@@ -2,6 +2,12 @@
 
     python benchmarks/bench_probe.py [--objects box,flashlight,heart] [--seeds 3]
         [--faces -y,+y,-x] [--mesh 0.004] [--tilt vision|truth]
+    python benchmarks/bench_probe.py --synthetic 200
+
+--synthetic N instead fits N random blocks' probe sets on a real rig
+(tipdrake.synthetic.random_real_rig_probe: the tag's latency and noise, lift-off, the arm's
+yield, the other real_rig_config effects; widths by ruler, 0.3 mm SD) and prints the
+interval coverage and the errors of m and each CoM coordinate.
 
 Each object is planned once (placement, faces, tool tilt) and probed with every seed: the
 full closed loop on each face (MPC, eta 0.1; the tilt from camera0 along each push's pivot
@@ -31,7 +37,11 @@ def main() -> None:
     parser.add_argument("--faces", default="-y,+y,-x")
     parser.add_argument("--mesh", type=float, default=None, help="fingertip mesh (m)")
     parser.add_argument("--tilt", choices=("vision", "truth"), default="vision")
+    parser.add_argument("--synthetic", type=int, default=0, metavar="N")
     args = parser.parse_args()
+    if args.synthetic:
+        synthetic(args.synthetic)
+        return
     faces = parse_faces(args.faces)
     rows = []
     for name in args.objects.split(","):
@@ -89,6 +99,39 @@ def main() -> None:
                 f"com {axis}: median |error| {1e3 * np.median(errs):.2f} mm, max "
                 f"{1e3 * max(errs):.2f} mm, covered {sum(covs)}/{len(covs)}"
             )
+
+
+def synthetic(n: int) -> None:
+    from tipdrake.estimation.probe_fit import estimate_probe
+    from tipdrake.synthetic import random_real_rig_probe
+
+    rng = np.random.default_rng(0)
+    rows, refused = [], 0
+    for k in range(n):
+        probe = random_real_rig_probe(rng, seed=100 * k)
+        e = estimate_probe(probe)
+        if not e.ok:
+            refused += 1
+            continue
+        t = probe.truth
+        errors = [e.mass / t["mass"] - 1] + [c - tc for c, tc in zip(e.com, t["com"], strict=True)]
+        inside = [e.mass_ci95[0] <= t["mass"] <= e.mass_ci95[1]] + [
+            ci[0] <= tc <= ci[1] for ci, tc in zip(e.com_ci95, t["com"], strict=True)
+        ]
+        rows.append((errors, inside))
+        if (k + 1) % 20 == 0:
+            print(f"{k + 1}/{n} probe sets", flush=True)
+    print(f"\n{len(rows)} of {n} real-rig probe sets estimated, {refused} refused")
+    err = np.abs(np.array([r[0] for r in rows]))
+    cov = np.array([r[1] for r in rows]).mean(axis=0)
+    for i, (name, unit, scale) in enumerate(
+        [("m", "%", 100.0), ("x_c", "mm", 1e3), ("y_c", "mm", 1e3), ("z_c", "mm", 1e3)]
+    ):
+        print(
+            f"{name}: median |error| {scale * np.median(err[:, i]):.2f} {unit}, p95 "
+            f"{scale * np.percentile(err[:, i], 95):.2f} {unit}, 95 % interval covers "
+            f"{100 * cov[i]:.0f} %"
+        )
 
 
 if __name__ == "__main__":

@@ -13,11 +13,9 @@ from tipdrake.errors import TrialFormatError
 from tipdrake.estimation.probe_fit import estimate_probe
 from tipdrake.probe import Probe, Width, read_probe, write_probe
 from tipdrake.synthetic import (
-    RealRigSupport,
     SyntheticBlock,
-    SyntheticConfig,
     probe_trials,
-    real_rig_config,
+    random_real_rig_probe,
 )
 
 BLOCK = SyntheticBlock()
@@ -63,28 +61,13 @@ def test_real_rig_probe_sets_are_covered():
     rng = np.random.default_rng(4)
     covered = []
     for s in range(20):
-        block = SyntheticBlock(
-            mass=float(rng.uniform(0.3, 3.0)),
-            com=(
-                0.55 + float(rng.uniform(-0.015, 0.015)),
-                float(rng.uniform(-0.015, 0.015)),
-                float(rng.uniform(0.07, 0.14)),
-            ),
-            size_x=float(rng.uniform(0.08, 0.12)),
-            size_y=float(rng.uniform(0.08, 0.14)),
-            height=0.3,
-            mu_finger=float(rng.uniform(0.2, 0.5)),
-        )
-        base = SyntheticConfig(eta=float(rng.uniform(0.3, 0.7)))
-        cfg = real_rig_config(rng, base=base, support=RealRigSupport())
-        width = Width(0, 1, block.size_y + float(rng.normal(0.0, 0.0003)), 0.0003)
-        trials = probe_trials(block, cfg=cfg, seed=100 * s)
-        truth = {"mass": block.mass, "com": np.array(block.com)}
-        e = estimate_probe(Probe([""] * 3, trials, [width], "block", truth))
+        probe = random_real_rig_probe(rng, seed=100 * s)
+        e = estimate_probe(probe)
         assert e.ok, e.reason
+        truth = probe.truth
         covered.append(
-            [_inside(e.mass_ci95, block.mass)]
-            + [_inside(ci, t) for ci, t in zip(e.com_ci95, block.com, strict=True)]
+            [_inside(e.mass_ci95, truth["mass"])]
+            + [_inside(ci, t) for ci, t in zip(e.com_ci95, truth["com"], strict=True)]
         )
     assert np.all(np.mean(covered, axis=0) >= 0.9), np.mean(covered, axis=0)
 

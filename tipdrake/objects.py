@@ -365,8 +365,7 @@ def _check_stands(name: str, base_xy: np.ndarray, com_xy: np.ndarray) -> None:
         hull = ConvexHull(base_xy)
     except (QhullError, ValueError):
         raise UsageError(
-            f"{name}: cannot stand upright: its base touches the table at a point or along a "
-            "line"
+            f"{name}: cannot stand upright: its base touches the table at a point or along a line"
         ) from None
     # Facets as n . p + c <= 0 inside: the CoM's largest signed distance to them.
     outside = float((hull.equations[:, :2] @ com_xy + hull.equations[:, 2]).max())

@@ -31,7 +31,10 @@ from tipdrake.mechanics import (
     tip_onset_force,
 )
 from tipdrake.noise import TiltNoiseConfig, WrenchNoise, WrenchNoiseConfig
+from tipdrake.probe import Probe, Width
 from tipdrake.trial import Trial, TrialMeta
+
+WIDTH_SD_RULER = 0.0003  # m, 1 SD of a width between two opposite edges, by ruler
 
 
 @dataclass
@@ -525,3 +528,28 @@ def probe_trials(
         trial.meta.object = f"block, face {face}"
         trials.append(trial)
     return trials
+
+
+def random_real_rig_probe(rng: np.random.Generator, seed: int = 0) -> Probe:
+    """A random block's three-face probe set on a real rig (its tag, lift-off and the other
+    effects of real_rig_config, drawn from rng), with the -y/+y width as a ruler gives it
+    (WIDTH_SD_RULER): what probe sets' interval coverage is measured on."""
+    block = SyntheticBlock(
+        mass=float(rng.uniform(0.3, 3.0)),
+        com=(
+            0.55 + float(rng.uniform(-0.015, 0.015)),
+            float(rng.uniform(-0.015, 0.015)),
+            float(rng.uniform(0.07, 0.14)),
+        ),
+        size_x=float(rng.uniform(0.08, 0.12)),
+        size_y=float(rng.uniform(0.08, 0.14)),
+        height=0.3,
+        mu_finger=float(rng.uniform(0.2, 0.5)),
+    )
+    cfg = real_rig_config(
+        rng, base=SyntheticConfig(eta=float(rng.uniform(0.3, 0.7))), support=RealRigSupport()
+    )
+    width = Width(0, 1, block.size_y + float(rng.normal(0.0, WIDTH_SD_RULER)), WIDTH_SD_RULER)
+    trials = probe_trials(block, cfg=cfg, seed=seed)
+    truth = {"mass": block.mass, "com": np.array(block.com)}
+    return Probe([""] * len(trials), trials, [width], "block", truth)
