@@ -112,7 +112,8 @@ def test_custom_object_without_collision_refused(tmp_path):
 
 
 def test_a_model_that_cannot_stand_upright_is_refused_in_one_line(tmp_path, capsys):
-    """Its CoM outside its base: it would fall before any push, so it is bad input (exit 2),
+    """Its CoM outside its base, or a base that meets the table along a line (a cylinder
+    lying on its side): it would fall or roll before any push, so it is bad input (exit 2),
     named with the reason."""
     from tipdrake.cli import main
 
@@ -128,6 +129,16 @@ def test_a_model_that_cannot_stand_upright_is_refused_in_one_line(tmp_path, caps
     assert main(["simulate", "--object", str(leaning), "--tilt", "truth"]) == 2
     err = capsys.readouterr().err.strip()
     assert "cannot stand upright" in err and "\n" not in err
+
+    start, end = text.index("<geometry>"), text.index("</geometry>") + len("</geometry>")
+    lying = text[:start] + "<geometry><cylinder><radius>0.03</radius><length>0.2</length>"
+    lying += "</cylinder></geometry>" + text[end:]
+    lying = lying.replace("<pose>0.01 0 0.1 0 0 0</pose>", "<pose>0.01 0 0.03 1.5708 0 0</pose>")
+    lying = lying.replace("<drake:rigid_hydroelastic/>", "")
+    path = tmp_path / "lying.sdf"
+    path.write_text(lying.replace("0.02 0.01 0.07 0 0 0", "0.01 0 0.03 0 0 0"))
+    with pytest.raises(UsageError, match="cannot stand upright: its base touches the table along"):
+        derive_tipping_setup(str(path), RigidTransform())
 
 
 def test_unknown_object_refused():

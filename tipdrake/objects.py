@@ -26,6 +26,7 @@ TAG_SIZE = 0.04  # m, black-square edge (0.05 m plate, see models/objects/make_a
 TABLE_FRICTION = 0.6  # object-table Coulomb coefficient (effective pair value)
 CUSTOM_PUSH_HEIGHT_FRACTION = 0.9  # push height of a custom object, fraction of its height
 BOTTOM_TOLERANCE = 1e-4  # m: collision points this close to the lowest one touch the table
+MIN_BASE_WIDTH = 0.01  # m: a base narrower than this is a line the object would roll on
 TAG_PLATE = (0.05, 0.001, 0.05)  # m: the tag plate (x, thickness, z), as on the catalogue objects
 TAG_STANDOFF = 0.001  # m: plate centre off the surface (half its thickness plus a gap)
 
@@ -367,8 +368,17 @@ def _check_stands(name: str, base_xy: np.ndarray, com_xy: np.ndarray) -> None:
         raise UsageError(
             f"{name}: cannot stand upright: its base touches the table at a point or along a line"
         ) from None
-    # Facets as n . p + c <= 0 inside: the CoM's largest signed distance to them.
-    outside = float((hull.equations[:, :2] @ com_xy + hull.equations[:, 2]).max())
+    # Facets as n . p + c <= 0 inside. The base's narrowest width is the smallest of its
+    # extents normal to a facet (a lying cylinder's contact strip is a few mm: it rolls).
+    normals, offsets = hull.equations[:, :2], hull.equations[:, 2]
+    width = float((-(base_xy[hull.vertices] @ normals.T + offsets)).max(axis=0).min())
+    if width < MIN_BASE_WIDTH:
+        raise UsageError(
+            f"{name}: cannot stand upright: its base touches the table along a line "
+            f"({1e3 * width:.1f} mm wide)"
+        )
+    # The CoM's largest signed distance to the facets.
+    outside = float((normals @ com_xy + offsets).max())
     if outside >= 0.0:
         raise UsageError(
             f"{name}: cannot stand upright: its CoM lies {1e3 * outside:.1f} mm outside its base"
