@@ -1,4 +1,5 @@
-"""camera0: where it looks (along the pivot axis, at the object's tag) and how it renders.
+"""camera0: where it looks (along the pivot axis, at the object's tag), the tag plate the
+station adds where the model has none facing it, and how it renders.
 
 Drake's RgbdSensor renders on the simulation's thread ("inline"); the "process" renderer
 (tipdrake.systems.parallel_camera) exists because rendering there would stall the 1 kHz
@@ -59,14 +60,14 @@ def CameraIntrinsics(camera: CameraConfig) -> tuple[float, float, float, float]:
 
 
 # m: a camera this much farther from the robot base on one side of the object is on the
-# better side; closer than that, the +pivot-axis side (the catalogue tags' side) is kept.
+# better side; closer than that, the view along +pivot axis (the catalogue tags') is kept.
 SIDE_TIE = 0.05
 
 
 def camera_view_axis(scenario: Scenario) -> np.ndarray:
     """The direction camera0 looks along: the pivot axis, from the object's side farther
     from the robot base (the arm reaches the object from the base and would block the
-    near side's view), the +pivot-axis side on a near tie."""
+    near side's view), along +pivot axis on a near tie."""
     setup = GetTippingSetup(with_object_pose(scenario))
     axis = np.asarray(setup.pivot_axis_W, dtype=float)
     base = scenario.robot_base.GetDeterministicValue().translation()[:2]
