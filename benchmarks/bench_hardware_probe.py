@@ -1,6 +1,6 @@
 """`tipdrake run --probe`'s sequence end to end on loopback, against `egm-sim --plant drake`.
 
-    python benchmarks/bench_hardware_probe.py [--object box] [--time-scale 0.5]
+    python benchmarks/bench_hardware_probe.py [--object box] [--time-scale 0.25] [--out DIR]
 
 The operator's part is played by this script: before each face's push (the confirmation
 prompt) it starts a Drake-plant rig (`egm-sim --plant drake`: the arm, the F/T sensor, the
@@ -24,7 +24,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
 
 from tipdrake.hardware.probe import face_instructions, plan_hardware_probe, run_hardware_probe
@@ -32,6 +31,7 @@ from tipdrake.hardware.run import LoadHardwareScenario
 from tipdrake.objects import models_dir
 from tipdrake.probe_plan import truth_com
 from tipdrake.station import Scenario
+from tipdrake.trial import write_trial
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -73,7 +73,8 @@ def _start_rig(scenario: Scenario, ports: list[int], time_scale: float, folder: 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--object", default="box")
-    parser.add_argument("--time-scale", type=float, default=0.5)
+    parser.add_argument("--time-scale", type=float, default=0.25)
+    parser.add_argument("--out", metavar="DIR", help="write each push's trial here")
     args = parser.parse_args()
     scenario = LoadHardwareScenario(str(models_dir() / "scenarios" / "hardware.yaml"))
     scenario.object = args.object
@@ -101,6 +102,12 @@ def main() -> None:
         folder = Path(tmp)
         try:
             result = run_hardware_probe(plan, confirm)
+            if args.out:
+                out = Path(args.out)
+                out.mkdir(parents=True, exist_ok=True)
+                for k, (_, pushed) in enumerate(result.pushes):
+                    if pushed.trial is not None:
+                        write_trial(pushed.trial, out / f"trial_{k}")
         finally:
             for proc in rig:
                 proc.terminate()
@@ -125,10 +132,10 @@ def main() -> None:
         f"({errors}) mm; pushes' cycles {cycles:.0f} s, wall {wall:.0f} s at time scale "
         f"{args.time_scale:g}"
     )
-    inside = [est.mass_ci95[0] <= first.mass <= est.mass_ci95[1]] + [
-        ci is None or ci[0] <= t <= ci[1] for ci, t in zip(est.com_ci95, com, strict=True)
+    inside = [bool(est.mass_ci95[0] <= first.mass <= est.mass_ci95[1])] + [
+        ci is None or bool(ci[0] <= t <= ci[1]) for ci, t in zip(est.com_ci95, com, strict=True)
     ]
-    print(f"95 % intervals cover m and the CoM axes: {inside}; {np.sum(inside)}/4")
+    print(f"the 95 % intervals cover the truth on {sum(inside)} of 4 (m, x, y, z): {inside}")
 
 
 if __name__ == "__main__":
