@@ -3,6 +3,7 @@ operator confirms every face, a dry run checks the links and the first face's st
 without moving the arm, and a declined face, a refused check or a fault ends the probe
 stopped and reported, with the pushes already made kept."""
 
+import copy
 import io
 import json
 import math
@@ -17,16 +18,23 @@ from tipdrake.hardware.egm_emulator import EgmEmulatorConfig, EgmRobotEmulator
 from tipdrake.hardware.netft_emulator import NetFtEmulator, NetFtEmulatorConfig
 from tipdrake.hardware.probe import plan_hardware_probe, rapid_jointtarget, run_hardware_probe
 from tipdrake.hardware.run import HardwareRunResult, LoadHardwareScenario
-from tipdrake.synthetic import SyntheticBlock, probe_trials
+from tipdrake.synthetic import SyntheticBlock, SyntheticConfig, probe_trials
 
 
-def _rig(tmp_path):
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory):
+    """The loopback hardware scenario on free ports, and its probe plan (planned once)."""
     egm, netft, tilt = free_udp_ports(3)
-    path = hardware_yaml(tmp_path, egm, netft, tilt)
-    plan = plan_hardware_probe(
-        LoadHardwareScenario(str(path)), ("-y", "+y", "-x"), math.radians(30)
-    )
+    path = hardware_yaml(tmp_path_factory.mktemp("rig"), egm, netft, tilt)
+    scenario = LoadHardwareScenario(str(path))
+    plan = plan_hardware_probe(scenario, ("-y", "+y", "-x"), math.radians(30))
     return path, plan, egm, netft, tilt
+
+
+@pytest.fixture(scope="module")
+def logs():
+    """Three pushes' logs standing in for the rig's (synthetic, at a fast 20 mm/s)."""
+    return probe_trials(SyntheticBlock(), cfg=SyntheticConfig(speed=0.02))
 
 
 def _with_rig(egm, netft, tilt, q_start, body):
@@ -53,8 +61,8 @@ def test_jointtargets_are_rapid_literals_in_degrees():
 
 
 @pytest.mark.slow
-def test_a_dry_run_prints_every_face_and_checks_the_first_without_motion(tmp_path, capsys):
-    path, plan, egm, netft, tilt = _rig(tmp_path)
+def test_a_dry_run_prints_every_face_and_checks_the_first_without_motion(rig, tmp_path, capsys):
+    path, plan, egm, netft, tilt = rig
     first = plan.pushable[0].scenario.q0
     out = tmp_path / "out"
     argv = ["run", "--scenario", str(path), "--probe", "--dry-run", "--yes", "--out", str(out)]
@@ -69,8 +77,8 @@ def test_a_dry_run_prints_every_face_and_checks_the_first_without_motion(tmp_pat
 
 
 @pytest.mark.slow
-def test_the_arm_away_from_the_first_faces_start_is_refused_before_motion(tmp_path, capsys):
-    path, plan, egm, netft, tilt = _rig(tmp_path)
+def test_the_arm_away_from_the_first_faces_start_is_refused_before_motion(rig, capsys):
+    path, plan, egm, netft, tilt = rig
     elsewhere = np.asarray(plan.pushable[1].scenario.q0)
     argv = ["run", "--scenario", str(path), "--probe", "--yes", "--json"]
     code, robot = _with_rig(egm, netft, tilt, elsewhere, lambda: main(argv))
@@ -84,8 +92,8 @@ def test_the_arm_away_from_the_first_faces_start_is_refused_before_motion(tmp_pa
     assert [p["face"] for p in result["pushes"]] == ["-y"]
 
 
-def test_a_declined_face_stops_the_probe_before_any_motion(tmp_path, capsys, monkeypatch):
-    path, *_ = _rig(tmp_path)
+def test_a_declined_face_stops_the_probe_before_any_motion(rig, tmp_path, capsys, monkeypatch):
+    path, *_ = rig
     monkeypatch.setattr("sys.stdin", io.StringIO("n\n"))
     out = tmp_path / "out"
     assert main(["run", "--scenario", str(path), "--probe", "--out", str(out)]) == 1
@@ -95,8 +103,8 @@ def test_a_declined_face_stops_the_probe_before_any_motion(tmp_path, capsys, mon
     assert not out.exists()
 
 
-def test_bad_probe_input_is_one_line_and_exit_2(tmp_path, capsys):
-    path, *_ = _rig(tmp_path)
+def test_bad_probe_input_is_one_line_and_exit_2(rig, capsys):
+    path, *_ = rig
     for extra, message in (
         (["--faces", "-y,+q"], "unknown face '+q'"),
         (["--tool-cone", "90"], "--tool-cone 90: use 0..60 degrees"),
@@ -107,12 +115,12 @@ def test_bad_probe_input_is_one_line_and_exit_2(tmp_path, capsys):
         assert message in err and "\n" not in err
 
 
-def test_a_fault_on_a_later_face_ends_the_probe_and_keeps_the_pushes_made(tmp_path):
+def test_a_fault_on_a_later_face_ends_the_probe_and_keeps_the_pushes_made(rig, logs):
     """The sequence around the one-trial runner: the first push's log is handed out as soon as
     it is in, a faulted second push ends the probe with its reason, the third face is never
     asked for, and the first motion is announced once."""
-    _, plan, *_ = _rig(tmp_path)
-    logs = probe_trials(SyntheticBlock())
+    _, plan, *_ = rig
+    logs = copy.deepcopy(logs)
     asked, kept, started, calls = [], [], [], []
 
     def run(scenario, dry_run, progress, on_start):
@@ -136,9 +144,9 @@ def test_a_fault_on_a_later_face_ends_the_probe_and_keeps_the_pushes_made(tmp_pa
     assert result.estimate is None
 
 
-def test_every_push_in_gives_the_joint_estimate(tmp_path):
-    _, plan, *_ = _rig(tmp_path)
-    logs = iter(probe_trials(SyntheticBlock()))
+def test_every_push_in_gives_the_joint_estimate(rig, logs):
+    _, plan, *_ = rig
+    logs = iter(copy.deepcopy(logs))
 
     def run(scenario, dry_run, progress, on_start):
         # each push runs at its face's eta and with the plan's controller

@@ -39,7 +39,8 @@ def test_the_fit_plot_shows_the_warnings(tmp_path):
 def test_the_probe_plot_shows_the_edges_the_com_height_and_each_theta_star(tmp_path):
     block = SyntheticBlock()
     truth = {"mass": block.mass, "com": list(block.com)}
-    probe = Probe([""] * 3, probe_trials(block), [Width(0, 1, block.size_y, 3e-4)], "b", truth)
+    trials = probe_trials(block, cfg=SyntheticConfig(speed=0.02))
+    probe = Probe([""] * 3, trials, [Width(0, 1, block.size_y, 3e-4)], "b", truth)
     est = estimate_probe(probe)
     fig = probe_figure(est, probe, title="block")
     top, side, table_ax = fig.axes
