@@ -24,7 +24,7 @@ from tipdrake.experiments import TrialResult, run_trial
 from tipdrake.objects import standing_pose
 from tipdrake.probe import Probe
 from tipdrake.probe_plan import ProbePlan, truth_com
-from tipdrake.station.camera import camera_tag
+from tipdrake.station import camera_tag
 from tipdrake.station.placement import pose_transform
 from tipdrake.trial import Trial
 
