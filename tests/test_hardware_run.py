@@ -1,11 +1,11 @@
 """`tipdrake run` on loopback: the tilt stream, the pre-motion check, and a full trial.
 
 The full trial runs the Drake-plant rig in its own process (`egm-sim --plant drake` with
-the Net F/T emulator and the tilt stream), and `tipdrake run` in this one, both at a quarter
-of real time (rig --time-scale and scenario time_scale RIG_TIME_SCALE): this 2-core
+the Net F/T emulator and the tilt stream), and `tipdrake run` in this one, both at an
+eighth of real time (rig --time-scale and scenario time_scale RIG_TIME_SCALE): this 2-core
 machine, shared with the suite's other worker, cannot simulate the plant and run the PC
 diagram both in real time (at half speed, beside a loaded second worker, the finger lost
-the contact and the trial saw 0.1 N). The physics
+the contact and the trial saw 0.1 N; at a quarter, beside a campaign, it failed once). The physics
 is in plant time, so the estimate is comparable with a pure-simulation run_trial of the same
 scenario. Controller "mpc" and eta 0.5 keep the trial short (about 10 s of plant time).
 """
@@ -52,7 +52,7 @@ from tipdrake.station import GetTippingSetup, GetToolMass, LoadScenario, Resolve
 REPO = Path(__file__).resolve().parents[1]
 
 
-RIG_TIME_SCALE = 0.25  # plant time per wall second for the full trial (module docstring)
+RIG_TIME_SCALE = 0.125  # plant time per wall second for the full trial (module docstring)
 
 
 # -- the tilt stream ----------------------------------------------------------------------------
