@@ -1,7 +1,8 @@
 """Test tiers: `python -m pytest -m "not slow"` is the fast tier (pure numerics, single
 Drake systems, the UDP protocols), the full suite adds what is marked slow. Whole modules
 are slow when every test in them runs a closed-loop Drake trial, a subprocess rig, the
-notebooks or a sweep; single slow tests elsewhere carry @pytest.mark.slow themselves."""
+notebooks or a sweep; single slow tests elsewhere carry @pytest.mark.slow themselves. Both
+tiers run on two pytest-xdist workers (pyproject addopts)."""
 
 import pytest
 
