@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import math
 import queue
-import socket
 import subprocess
 import sys
 import tempfile
@@ -28,22 +27,13 @@ from pydrake.common.yaml import yaml_dump_typed
 
 from tipdrake.hardware.probe import face_instructions, plan_hardware_probe, run_hardware_probe
 from tipdrake.hardware.run import LoadHardwareScenario
+from tipdrake.hardware.socket_loop import free_udp_ports
 from tipdrake.objects import models_dir
 from tipdrake.probe_plan import truth_com
 from tipdrake.station import Scenario
 from tipdrake.trial import write_trial
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _free_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
 
 
 def _start_rig(scenario: Scenario, ports: list[int], time_scale: float, folder: Path):
@@ -78,7 +68,7 @@ def main() -> None:
     args = parser.parse_args()
     scenario = LoadHardwareScenario(str(models_dir() / "scenarios" / "hardware.yaml"))
     scenario.object = args.object
-    ports = _free_ports(3)
+    ports = free_udp_ports(3)
     hw = scenario.hardware
     hw.egm.port, hw.netft.port, hw.tilt.port = ports
     # The rig and this loop share two cores: the link gets the slack of the loopback tests.

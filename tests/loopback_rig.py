@@ -1,24 +1,18 @@
-"""Loopback rig helpers shared by the hardware tests: free UDP ports, the hardware scenario
-on them, and a tilt stream publishing a resting object."""
+"""Loopback rig helpers shared by the hardware tests: the hardware scenario on free ports, a
+tilt stream publishing a resting object, and the robot, F/T and tilt emulators together."""
 
-import socket
+import contextlib
 import threading
 from pathlib import Path
 
+import numpy as np
+
+from tipdrake.hardware.egm_emulator import EgmEmulatorConfig, EgmRobotEmulator
+from tipdrake.hardware.netft_emulator import NetFtEmulator, NetFtEmulatorConfig
 from tipdrake.hardware.udp_tilt import UdpTiltSender
 from tipdrake.objects import models_dir
 
 HARDWARE_YAML = models_dir() / "scenarios" / "hardware.yaml"
-
-
-def free_udp_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    for s in socks:
-        s.bind(("127.0.0.1", 0))
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
 
 
 # The emulators run as threads of the test's process, so the run's own work (building the
@@ -57,3 +51,22 @@ def tilt_publisher(port: int, stop: threading.Event) -> threading.Thread:
     thread = threading.Thread(target=run, daemon=True)
     thread.start()
     return thread
+
+
+@contextlib.contextmanager
+def emulated_rig(egm: int, netft: int, tilt: int, q_start):
+    """The robot (at q_start, rad), a Net F/T reading zero and a resting tilt stream on the
+    given ports, for as long as the block runs; yields the robot emulator."""
+    robot = EgmRobotEmulator(EgmEmulatorConfig(port=egm, q0=list(q_start)))
+    sensor = NetFtEmulator(NetFtEmulatorConfig(port=netft), lambda t: np.zeros(6))
+    stop = threading.Event()
+    publisher = tilt_publisher(tilt, stop)
+    robot.start()
+    sensor.start()
+    try:
+        yield robot
+    finally:
+        stop.set()
+        publisher.join(2.0)
+        sensor.stop()
+        robot.stop()

@@ -7,17 +7,15 @@ import copy
 import io
 import json
 import math
-import threading
 
 import numpy as np
 import pytest
-from loopback_rig import free_udp_ports, hardware_yaml, tilt_publisher
+from loopback_rig import emulated_rig, hardware_yaml
 
 from tipdrake.cli import main
-from tipdrake.hardware.egm_emulator import EgmEmulatorConfig, EgmRobotEmulator
-from tipdrake.hardware.netft_emulator import NetFtEmulator, NetFtEmulatorConfig
 from tipdrake.hardware.probe import plan_hardware_probe, rapid_jointtarget, run_hardware_probe
 from tipdrake.hardware.run import HardwareRunResult, LoadHardwareScenario
+from tipdrake.hardware.socket_loop import free_udp_ports
 from tipdrake.synthetic import SyntheticBlock, SyntheticConfig, probe_trials
 
 
@@ -37,22 +35,6 @@ def logs():
     return probe_trials(SyntheticBlock(), cfg=SyntheticConfig(speed=0.02))
 
 
-def _with_rig(egm, netft, tilt, q_start, body):
-    robot = EgmRobotEmulator(EgmEmulatorConfig(port=egm, q0=list(q_start)))
-    sensor = NetFtEmulator(NetFtEmulatorConfig(port=netft), lambda t: np.zeros(6))
-    stop = threading.Event()
-    publisher = tilt_publisher(tilt, stop)
-    robot.start()
-    sensor.start()
-    try:
-        return body(), robot
-    finally:
-        stop.set()
-        publisher.join(2.0)
-        sensor.stop()
-        robot.stop()
-
-
 def test_jointtargets_are_rapid_literals_in_degrees():
     q = np.radians([10.0, -20.5, 30.25, 0.0, 45.0, -90.0])
     assert (
@@ -66,7 +48,8 @@ def test_a_dry_run_prints_every_face_and_checks_the_first_without_motion(rig, tm
     first = plan.pushable[0].scenario.q0
     out = tmp_path / "out"
     argv = ["run", "--scenario", str(path), "--probe", "--dry-run", "--yes", "--out", str(out)]
-    code, robot = _with_rig(egm, netft, tilt, first, lambda: main(argv))
+    with emulated_rig(egm, netft, tilt, first) as robot:
+        code = main(argv)
     text = capsys.readouterr().out
     assert code == 0, text
     np.testing.assert_allclose(robot.position(), first, atol=1e-12)  # nothing moved
@@ -81,7 +64,8 @@ def test_the_arm_away_from_the_first_faces_start_is_refused_before_motion(rig, c
     path, plan, egm, netft, tilt = rig
     elsewhere = np.asarray(plan.pushable[1].scenario.q0)
     argv = ["run", "--scenario", str(path), "--probe", "--yes", "--json"]
-    code, robot = _with_rig(egm, netft, tilt, elsewhere, lambda: main(argv))
+    with emulated_rig(egm, netft, tilt, elsewhere) as robot:
+        code = main(argv)
     result = json.loads(capsys.readouterr().out)
     assert code == 1 and result["status"] == "refused"
     assert (

@@ -22,11 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from loopback_rig import (
-    free_udp_ports,
-    hardware_yaml,
-    tilt_publisher,
-)
+from loopback_rig import emulated_rig, hardware_yaml, tilt_publisher
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -36,6 +32,7 @@ from tipdrake.closed_loop import trial_meta
 from tipdrake.hardware.egm_emulator import EgmEmulatorConfig, EgmFaultInjection, EgmRobotEmulator
 from tipdrake.hardware.netft_emulator import NetFtEmulator, NetFtEmulatorConfig
 from tipdrake.hardware.run import LoadHardwareScenario
+from tipdrake.hardware.socket_loop import free_udp_ports
 from tipdrake.hardware.udp_tilt import (
     DATAGRAM_SIZE,
     TiltDecodeError,
@@ -138,19 +135,8 @@ def test_dry_run_checks_joints_against_q0_and_never_moves_the_arm(tmp_path, caps
     path = hardware_yaml(tmp_path, egm, netft, tilt)
     q0 = np.asarray(LoadHardwareScenario(str(path)).q0)
     q_start = q0 + np.radians([offset_deg, 0, 0, 0, 0, 0])
-    robot = EgmRobotEmulator(EgmEmulatorConfig(port=egm, q0=q_start.tolist()))
-    sensor = NetFtEmulator(NetFtEmulatorConfig(port=netft), lambda t: np.zeros(6))
-    stop = threading.Event()
-    publisher = tilt_publisher(tilt, stop)
-    robot.start()
-    sensor.start()
-    try:
+    with emulated_rig(egm, netft, tilt, q_start) as robot:
         code = main(["run", "--scenario", str(path), "--dry-run"])
-    finally:
-        stop.set()
-        publisher.join(2.0)
-        sensor.stop()
-        robot.stop()
     out = capsys.readouterr().out
     np.testing.assert_allclose(robot.position(), q_start, atol=1e-12)  # no motion either way
     if offset_deg == 0.0:

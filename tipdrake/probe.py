@@ -113,13 +113,23 @@ def write_probe(
     written atomically)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    names = []
-    for k, trial in enumerate(trials):
-        csv_path, _ = write_trial(trial, path.parent / f"trial_{k}")
-        names.append(csv_path.name)
+    names = [write_trial(t, path.parent / f"trial_{k}")[0].name for k, t in enumerate(trials)]
+    return write_probe_index(path, names, widths, object_name, truth)
+
+
+def write_probe_index(
+    path: str | os.PathLike,
+    names: list[str],
+    widths: list[Width] = (),
+    object_name: str | None = None,
+    truth: dict | None = None,
+) -> Path:
+    """Write PROBE.json alone (atomically), listing trial CSVs already written beside it by
+    name: for a run that writes each trial as soon as it is in."""
+    path = Path(path)
     data: dict = {
         "format": FORMAT,
-        "trials": names,
+        "trials": list(names),
         "widths": [{"trials": [w.i, w.j], "width": w.width, "sd": w.sd} for w in widths],
     }
     if object_name is not None:

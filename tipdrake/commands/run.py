@@ -228,8 +228,10 @@ def _probe_report(result) -> str:
 
 def _write_probe(out_dir: Path, result) -> None:
     from tipdrake.plots import plot_probe
-    from tipdrake.probe import read_probe, write_probe
+    from tipdrake.probe import read_probe, write_probe_index
 
     probe = result.probe
-    path = write_probe(probe.trials, out_dir / "PROBE.json", probe.widths, probe.object)
+    # The trials are on disk already (written as each push came in).
+    names = [f"trial_{k}.csv" for k in range(len(probe.trials))]
+    path = write_probe_index(out_dir / "PROBE.json", names, probe.widths, probe.object)
     plot_probe(result.estimate, read_probe(path), out_dir / "probe.png", title=probe.object or "")

@@ -107,6 +107,13 @@ def run_hardware_probe(
         return result
     trials: list[Trial] = []
     started = False
+
+    def first_motion() -> None:
+        nonlocal started
+        if not started and on_start is not None:
+            on_start()
+        started = True
+
     for face in plan.pushable:
         if not confirm(face.face):
             result.status = "refused"
@@ -114,13 +121,6 @@ def run_hardware_probe(
             return result
         scenario = copy.deepcopy(face.scenario)
         scenario.hardware.eta, scenario.hardware.controller = face.eta, plan.controller
-
-        def first_motion() -> None:
-            nonlocal started
-            if not started and on_start is not None:
-                on_start()
-            started = True
-
         pushed = run(scenario, dry_run=dry_run, progress=progress, on_start=first_motion)
         result.pushes.append((face.face, pushed))
         if pushed.status != "ok":

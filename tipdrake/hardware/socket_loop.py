@@ -1,10 +1,23 @@
 """The lifecycle both loopback emulators share: one UDP socket served by one daemon thread
-running `_run` until `stop()`, which joins the thread and closes the socket."""
+running `_run` until `stop()`, which joins the thread and closes the socket; and free
+loopback ports for a dry run's links."""
 
 from __future__ import annotations
 
 import socket
 import threading
+
+
+def free_udp_ports(n: int) -> list[int]:
+    """n UDP ports on 127.0.0.1 that the system has just handed out (bound together, so
+    distinct, then released for the links to bind)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    for s in socks:
+        s.bind(("127.0.0.1", 0))
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
 
 
 class SocketLoop:

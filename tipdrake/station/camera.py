@@ -6,7 +6,9 @@ Drake's RgbdSensor renders on the simulation's thread ("inline"); the "process" 
 plant, and a worker process on another core renders in parallel with the same schedule.
 """
 
+import functools
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -39,6 +41,7 @@ from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
 from tipdrake.errors import UsageError
 from tipdrake.objects import (
     TAG_PLATE,
+    TippingSetup,
     camera_tag_pose,
     load_object_geometry,
     models_dir,
@@ -64,11 +67,11 @@ def CameraIntrinsics(camera: CameraConfig) -> tuple[float, float, float, float]:
 SIDE_TIE = 0.05
 
 
-def camera_view_axis(scenario: Scenario) -> np.ndarray:
+def camera_view_axis(scenario: Scenario, setup: TippingSetup | None = None) -> np.ndarray:
     """The direction camera0 looks along: the pivot axis, from the object's side farther
     from the robot base (the arm reaches the object from the base and would block the
-    near side's view), along +pivot axis on a near tie."""
-    setup = GetTippingSetup(with_object_pose(scenario))
+    near side's view), along +pivot axis on a near tie. setup: the scenario's, if known."""
+    setup = setup or GetTippingSetup(with_object_pose(scenario))
     axis = np.asarray(setup.pivot_axis_W, dtype=float)
     base = scenario.robot_base.GetDeterministicValue().translation()[:2]
     p = np.asarray(setup.com_xy_W, dtype=float)
@@ -91,8 +94,17 @@ def own_tag_pose(sdf_path) -> RigidTransform | None:
 
     The object is parsed on its own (a few ms) so that the camera pose is a function of the
     scenario alone: the trial's TagTilt needs the very X_WC the station renders from.
-    None when the model has no such visual.
+    None when the model has no such visual. A parse is kept per file version (path, size,
+    modification time): a trial asks for it from the station, its camera and its TagTilt.
     """
+    path = Path(sdf_path).resolve()
+    stat = path.stat()
+    return _own_tag_pose(path, stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=32)
+def _own_tag_pose(sdf_path: Path, size: int, mtime_ns: int) -> RigidTransform | None:
+    # size and mtime_ns only key the cache: an edited file is parsed again.
     plant = MultibodyPlant(0.0)
     scene_graph = SceneGraph()
     plant.RegisterAsSourceForSceneGraph(scene_graph)
@@ -132,7 +144,7 @@ def camera_tag(scenario: Scenario) -> CameraTag | None:
     geometry = load_object_geometry(sdf_path)
     X_WO = resting_object_pose(scenario, geometry)
     setup = GetTippingSetup(scenario)
-    view = camera_view_axis(scenario)
+    view = camera_view_axis(scenario, setup)
     X_OT = own_tag_pose(sdf_path)
     if X_OT is not None:
         # The plate's normal is its thin axis: y in the catalogue tags' frame.
