@@ -108,4 +108,7 @@ def test_sensor_frame_and_tool_mass(arm):
     tool_mass = sum(plant.GetBodyByName(n).default_mass() for n in ("ft_sensor", "finger"))
     assert tool_mass == pytest.approx(0.255 + 0.066)
     assert GetToolMass() == pytest.approx(tool_mass)  # what trial logs carry as tool_mass
-    assert plant.GetJointByName("ft_sensor_weld").type_name() == "weld"
+    # The directives' weld (tipdrake.station.directives.ArmDirectives): its reaction is the
+    # sensor's reading.
+    weld = plant.GetJointByName("link_6_welds_to_ft_sensor")
+    assert weld.type_name() == "weld" and weld.parent_body().name() == "link_6"

@@ -14,11 +14,15 @@ import functools
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 import tipdrake
 from tipdrake.errors import UsageError
+
+if TYPE_CHECKING:
+    from pydrake.math import RigidTransform
 
 PACKAGE_NAME = "tipdrake_models"
 TAG_ID = 0  # tag36h11 id on every object's camera-side plate
@@ -243,6 +247,8 @@ class ObjectModelGeometry:
     mass: float
     p_OCm: np.ndarray  # CoM in O
     shapes: list  # [(shape, X_OG)]
+    body_name: str
+    X_OB: RigidTransform  # the body's pose in O
 
     def collision_points_O(self) -> np.ndarray:
         pts = [X_OG.multiply(_shape_points(shape).T).T for shape, X_OG in self.shapes]
@@ -289,7 +295,7 @@ def _parse_object_geometry(sdf_path: Path, size: int, mtime_ns: int) -> ObjectMo
         raise UsageError(f"{sdf_path}: the object has no collision geometry to stand on")
     p_OCm = np.array(X_OB.multiply(body.default_com()))
     p_OCm.flags.writeable = False
-    return ObjectModelGeometry(float(body.default_mass()), p_OCm, shapes)
+    return ObjectModelGeometry(float(body.default_mass()), p_OCm, shapes, body.name(), X_OB)
 
 
 def resting_offset_z(geometry: ObjectModelGeometry) -> float:

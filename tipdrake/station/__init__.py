@@ -18,24 +18,24 @@ Frames (model instance `tool`): sensor frame `ft_sensor` (origin on the flange f
 along the tool), fingertip frame `fingertip` (ball centre, same axes). Controllers do their
 kinematics on `MakeArmPlant(scenario)` from MEASURED joints, never on the cheat ports.
 
-The package, one concern per module: scenario (the YAML schema), arm (the arm-only plant and
-IK), placement (object pose, push start, tipping setup), scripted_push (open-loop pushes),
-camera (camera0), contact (friction and contact properties) and build (MakeStation). The
-names below are the station's API; import them from here.
+The package, one concern per module: scenario (the YAML schema), directives (the arm, tool,
+table and object as Drake model directives), arm (the arm-only plant and IK), placement
+(object pose, push start, tipping setup), scripted_push (open-loop pushes), camera
+(camera0), contact (friction and contact properties) and build (MakeStation). The names
+below are the station's API; import them from here.
 """
 
 from tipdrake.station.arm import (
     FINGERTIP_FRAME,
     FINGERTIP_RADIUS,
     SENSOR_FRAME,
-    X_FLANGE_SENSOR,
     GetSensorToFingertip,
     GetToolMass,
     MakeArmPlant,
     PushOrientation,
     SolveFingertipIK,
 )
-from tipdrake.station.build import CHEAT_PORTS, MakeStation
+from tipdrake.station.build import CHEAT_PORTS, MakeStation, StationDirectives
 from tipdrake.station.camera import (
     CameraIntrinsics,
     CameraPoseOf,
@@ -43,6 +43,7 @@ from tipdrake.station.camera import (
     DefaultCameraPose,
     camera_tag,
 )
+from tipdrake.station.directives import STATION_MODELS, X_FLANGE_SENSOR
 from tipdrake.station.placement import GetTippingSetup, PushStartConfiguration, ResolveScenario
 from tipdrake.station.scenario import (
     CAMERA_RENDERERS,
@@ -57,6 +58,8 @@ from tipdrake.station.scripted_push import PlanScriptedPush, ScriptedPush, Trave
 __all__ = [
     "CAMERA_RENDERERS",
     "CHEAT_PORTS",
+    "STATION_MODELS",
+    "StationDirectives",
     "CameraConfig",
     "CameraIntrinsics",
     "CameraPoseOf",

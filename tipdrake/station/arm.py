@@ -10,37 +10,28 @@ import functools
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.multibody.parsing import Parser
+from pydrake.multibody.parsing import ModelDirectives, Parser, ProcessModelDirectives
 from pydrake.multibody.plant import (
     MultibodyPlant,
 )
-from pydrake.multibody.tree import Frame, WeldJoint
+from pydrake.multibody.tree import Frame, Joint
 from pydrake.solvers import Solve
 
 from tipdrake.errors import UsageError
-from tipdrake.objects import (
-    PACKAGE_NAME,
-    models_dir,
+from tipdrake.objects import models_dir
+from tipdrake.station.directives import (
+    ARM_MODEL,
+    TOOL_MODEL,
+    TOOL_URL,
+    X_FLANGE_SENSOR,
+    ArmDirectives,
 )
 from tipdrake.station.scenario import Scenario
 
-ARM_URL = f"package://{PACKAGE_NAME}/irb120/irb120.sdf"
-
-
-TOOL_URL = f"package://{PACKAGE_NAME}/irb120/tool.sdf"
-
-
-ARM_MODEL, TOOL_MODEL, OBJECT_MODEL = "irb120", "tool", "object"
-
-
-SENSOR_FRAME, FINGERTIP_FRAME, FT_WELD = "ft_sensor", "fingertip", "ft_sensor_weld"
+SENSOR_FRAME, FINGERTIP_FRAME = "ft_sensor", "fingertip"
 
 
 FINGERTIP_RADIUS = 0.013  # m (tool.sdf)
-
-
-# The sensor frame is the flange frame turned +90 deg about y: its z is the flange x axis.
-X_FLANGE_SENSOR = RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2), np.zeros(3))
 
 
 # IK seed for push poses: elbow up, wrist bent down so the finger is horizontal.
@@ -53,21 +44,19 @@ def make_parser(plant: MultibodyPlant) -> Parser:
     return parser
 
 
-def add_arm_and_tool(plant: MultibodyPlant, parser: Parser, X_WBase: RigidTransform):
-    """IRB120 welded to W at X_WBase, tool welded to the flange by `ft_sensor_weld`."""
-    (arm,) = parser.AddModels(url=ARM_URL)
-    (tool,) = parser.AddModels(url=TOOL_URL)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WBase)
-    weld = plant.AddJoint(
-        WeldJoint(
-            FT_WELD,
-            plant.GetFrameByName("link_6", arm),
-            plant.GetFrameByName(SENSOR_FRAME, tool),
-            X_FLANGE_SENSOR,
-        )
-    )
-    plant.set_gravity_enabled(arm, False)
-    return arm, tool, weld
+def drive_arm(plant: MultibodyPlant) -> Joint:
+    """The arm's and tool's settings once the directives are processed: gravity off on the
+    arm (a real IRB120 compensates its own weight; the tool keeps it, so the untared sensor
+    reads the tool's weight as the real one does). Returns the tool's mount weld, whose
+    reaction is the F/T sensor's reading."""
+    plant.set_gravity_enabled(plant.GetModelInstanceByName(ARM_MODEL), False)
+    mount = plant.GetFrameByName(SENSOR_FRAME, plant.GetModelInstanceByName(TOOL_MODEL)).body()
+    (weld,) = [
+        plant.get_joint(j)
+        for j in plant.GetJointIndices()
+        if plant.get_joint(j).child_body().index() == mount.index()
+    ]
+    return weld
 
 
 def MakeArmPlant(scenario: Scenario) -> tuple[MultibodyPlant, Frame]:
@@ -85,7 +74,9 @@ def MakeArmPlant(scenario: Scenario) -> tuple[MultibodyPlant, Frame]:
 def _arm_plant(X_WBase: tuple[float, ...]) -> tuple[MultibodyPlant, Frame]:
     plant = MultibodyPlant(0.0)
     pose = RigidTransform(np.reshape(X_WBase, (4, 4)))
-    add_arm_and_tool(plant, make_parser(plant), pose)
+    directives = ModelDirectives(directives=ArmDirectives(pose))
+    ProcessModelDirectives(directives, plant, make_parser(plant))
+    drive_arm(plant)
     plant.Finalize()
     return plant, plant.GetFrameByName(FINGERTIP_FRAME)
 

@@ -16,7 +16,7 @@ from pydrake.geometry import (
     MeshcatVisualizer,
 )
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.parsing import ModelDirectives, ProcessModelDirectives
+from pydrake.multibody.parsing import ModelDirective, ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
 )
@@ -29,12 +29,8 @@ from pydrake.systems.primitives import (
 
 from tipdrake.errors import UsageError
 from tipdrake.hardware.station import MakeHardwareStation
-from tipdrake.objects import (
-    PACKAGE_NAME,
-    load_object_geometry,
-    resolve_object,
-)
-from tipdrake.station.arm import OBJECT_MODEL, add_arm_and_tool, make_parser
+from tipdrake.objects import load_object_geometry, resolve_object
+from tipdrake.station.arm import drive_arm, make_parser
 from tipdrake.station.camera import add_camera, add_camera_tag, camera_tag
 from tipdrake.station.contact import (
     complete_object_contact,
@@ -42,7 +38,16 @@ from tipdrake.station.contact import (
     set_mesh_resolution,
     set_pair_friction,
 )
-from tipdrake.station.placement import ResolveScenario, resting_object_pose
+from tipdrake.station.directives import (
+    ARM_MODEL,
+    OBJECT_MODEL,
+    TABLE_MODEL,
+    TOOL_MODEL,
+    ArmDirectives,
+    ObjectDirective,
+    TableDirectives,
+)
+from tipdrake.station.placement import ResolveScenario, resting_object_pose, with_object_pose
 from tipdrake.station.scenario import Scenario
 from tipdrake.systems.ft_sensor import FtSensor
 
@@ -55,7 +60,22 @@ CHEAT_PORTS = (
 )
 
 
-TABLE_URL = f"package://{PACKAGE_NAME}/objects/table.sdf"
+def StationDirectives(scenario: Scenario) -> list[ModelDirective]:
+    """The whole scene as Drake model directives, which MakeStation builds from: the arm
+    and tool at robot_base, the table at table_center, the object at rest on the table
+    (its lowest point START_CLEARANCE above it), then the scenario's own directives."""
+    scenario = with_object_pose(scenario)
+    c = scenario.table_center
+    X_WT = RigidTransform(RotationMatrix.MakeZRotation(c.yaw), [c.x, c.y, scenario.table_top_z])
+    _, sdf_path, _ = resolve_object(scenario.object)
+    geometry = load_object_geometry(sdf_path)
+    X_WB = resting_object_pose(scenario, geometry) @ geometry.X_OB
+    return [
+        *ArmDirectives(scenario.robot_base.GetDeterministicValue()),
+        *TableDirectives(X_WT),
+        ObjectDirective(scenario.object, geometry.body_name, X_WB),
+        *scenario.directives,
+    ]
 
 
 class _BodyPoseSelector(LeafSystem):
@@ -97,22 +117,14 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     if scenario.plant.discrete_contact_approximation == "tamsi":
         raise UsageError("TAMSI ignores the arm's in-plant PD gains: use sap or lagged")
     parser = make_parser(plant)
-    arm, tool, weld = add_arm_and_tool(plant, parser, scenario.robot_base.GetDeterministicValue())
-
-    (table,) = parser.AddModels(url=TABLE_URL)
-    c = scenario.table_center
-    X_WT = RigidTransform(RotationMatrix.MakeZRotation(c.yaw), [c.x, c.y, scenario.table_top_z])
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table", table), X_WT)
-
-    name, sdf_path, _ = resolve_object(scenario.object)
-    geometry = load_object_geometry(sdf_path)
-    (obj,) = parser.AddModels(str(sdf_path))
-    plant.RenameModelInstance(obj, OBJECT_MODEL)
+    ProcessModelDirectives(ModelDirectives(directives=StationDirectives(scenario)), plant, parser)
+    weld = drive_arm(plant)
+    arm, tool = (plant.GetModelInstanceByName(n) for n in (ARM_MODEL, TOOL_MODEL))
+    table, obj = (plant.GetModelInstanceByName(n) for n in (TABLE_MODEL, OBJECT_MODEL))
     (object_body_index,) = plant.GetBodyIndices(obj)
     object_body = plant.get_body(object_body_index)
-    X_OB = plant.GetDefaultFloatingBaseBodyPose(object_body)
-    X_WO = resting_object_pose(scenario, geometry)
-    plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO @ X_OB)
+    name, sdf_path, _ = resolve_object(scenario.object)
+    X_OB = load_object_geometry(sdf_path).X_OB
 
     if scenario.camera.enabled:
         tag = camera_tag(scenario)
@@ -131,8 +143,6 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
         set_mesh_resolution(
             scene_graph, plant, finger_geometries, scenario.fingertip_mesh_resolution
         )
-    if scenario.directives:
-        ProcessModelDirectives(ModelDirectives(directives=scenario.directives), plant, parser)
     robot_bodies = [plant.get_body(i) for m in (arm, tool) for i in plant.GetBodyIndices(m)]
     scene_graph.collision_filter_manager().Apply(
         CollisionFilterDeclaration().ExcludeWithin(plant.CollectRegisteredGeometries(robot_bodies))

@@ -23,7 +23,7 @@ from tipdrake.station.arm import (
     PushOrientation,
     SolveFingertipIK,
 )
-from tipdrake.station.scenario import PlanarPose, Scenario
+from tipdrake.station.scenario import PlanarPose, Scenario, WithStationFields
 
 START_CLEARANCE = 1e-6  # m between the object's bottom and the slab at t = 0
 
@@ -43,8 +43,9 @@ def _setup_at(scenario: Scenario, pose: PlanarPose) -> TippingSetup:
 
 
 def with_object_pose(scenario: Scenario) -> Scenario:
-    """A copy whose object_pose is filled in (pivot `pivot_distance` in front of the base)."""
-    resolved = copy.deepcopy(scenario)
+    """A copy whose object_pose is filled in (pivot `pivot_distance` in front of the base),
+    the station's models in its directives read into the named fields (WithStationFields)."""
+    resolved = copy.deepcopy(WithStationFields(scenario))
     if resolved.object_pose is None:
         at_origin = _setup_at(resolved, PlanarPose(yaw=resolved.push_yaw))
         base_xy = resolved.robot_base.GetDeterministicValue().translation()[:2]

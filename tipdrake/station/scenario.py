@@ -19,6 +19,8 @@ from pydrake.multibody.plant import (
 from tipdrake.errors import UsageError
 from tipdrake.hardware.config import HardwareConfig
 from tipdrake.noise import WrenchNoiseConfig
+from tipdrake.objects import load_object_geometry, resolve_object
+from tipdrake.station.directives import ReadStationDirectives, upright_yaw
 
 
 @dataclass
@@ -170,8 +172,39 @@ def LoadScenario(
     defaults = Scenario() if defaults is None else defaults
     if filename is None and data is None:
         return copy.deepcopy(defaults)
+    source = filename if filename is not None else "scenario data"
     try:
-        return yaml_load_typed(schema=Scenario, filename=filename, data=data, defaults=defaults)
+        scenario = yaml_load_typed(schema=Scenario, filename=filename, data=data, defaults=defaults)
     except (RuntimeError, ValueError, TypeError) as e:
-        source = filename if filename is not None else "scenario data"
         raise UsageError(f"{source}: bad scenario ({str(e).splitlines()[0]})") from None
+    try:
+        return WithStationFields(scenario)
+    except UsageError as e:
+        raise UsageError(f"{source}: {e}") from None
+
+
+def WithStationFields(scenario: Scenario) -> Scenario:
+    """The scenario with the station's models that its directives spell (the arm's base,
+    the table, the object and its pose) moved into the named fields, and the directives
+    left with the scene's other models (tipdrake.station.directives). The object's
+    height is the table's: it stands on the table whatever z its pose gives."""
+    found = ReadStationDirectives(scenario.directives)
+    if len(found.others) == len(scenario.directives):
+        return scenario
+    scenario = copy.deepcopy(scenario)
+    scenario.directives = found.others
+    if found.robot_base is not None:
+        scenario.robot_base = found.robot_base
+    if found.table is not None:
+        x, y, yaw, scenario.table_top_z = found.table
+        scenario.table_center = PlanarPose(x=x, y=y, yaw=yaw)
+    if found.object is not None:
+        scenario.object = found.object
+        scenario.object_pose = None
+    if found.object_pose is not None:
+        _, sdf_path, _ = resolve_object(scenario.object)
+        X_WO = found.object_pose @ load_object_geometry(sdf_path).X_OB.inverse()
+        yaw = upright_yaw(X_WO, "the object")
+        x, y, _ = X_WO.translation()
+        scenario.object_pose = PlanarPose(x=float(x), y=float(y), yaw=yaw)
+    return scenario
