@@ -48,3 +48,46 @@ def test_a_misplaced_rig_field_is_bad_input_naming_the_file(tmp_path):
     bad.write_text("object: box\neta: 0.2\n")  # eta belongs under hardware:
     with pytest.raises(UsageError, match="bad.yaml: bad scenario"):
         LoadHardwareScenario(str(bad))
+
+
+NAMED_LINKS = """\
+hardware:
+  egm: {address: 10.0.0.2, port: 6511, max_step_rad: 0.002}
+  egm_period_s: 0.008
+  stop_on_egm_fault: false
+  netft: {address: 192.168.1.1, port: 49153}
+  ft_period_s: 0.004
+"""
+
+DRIVERS = """\
+model_drivers:
+  irb120: !EgmDriver
+    session: {address: 10.0.0.2, port: 6511, max_step_rad: 0.002}
+    period_s: 0.008
+    stop_on_fault: false
+  tool: !NetFtSensorDriver
+    sensor: {address: 192.168.1.1, port: 49153}
+    period_s: 0.004
+"""
+
+
+def test_model_drivers_spell_the_rig_links_as_the_hardware_section_does():
+    from pydrake.common.yaml import yaml_dump_typed
+
+    spelled = LoadScenario(data=DRIVERS)
+    assert spelled.hardware == LoadScenario(data=NAMED_LINKS).hardware
+    assert spelled.model_drivers == {}
+    assert yaml_dump_typed(spelled) == yaml_dump_typed(LoadScenario(data=NAMED_LINKS))
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ("model_drivers:\n  tool: !EgmDriver {}\n", "no !EgmDriver for 'tool'"),
+        ("model_drivers:\n  table: !NetFtSensorDriver {}\n", "no !NetFtSensorDriver for 'table'"),
+    ],
+)
+def test_a_driver_on_the_wrong_model_is_one_line_of_bad_input(data, message):
+    with pytest.raises(UsageError, match=message) as raised:
+        LoadScenario(data=data)
+    assert "\n" not in str(raised.value)

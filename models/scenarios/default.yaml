@@ -8,6 +8,9 @@
 #   fingertip_mesh_resolution: m, default: the tool model's 4 mm (converged; coarser runs
 #                             faster and less true: models/irb120/tool.sdf)
 # Friction values are the effective pair coefficients (object-table, finger-object).
+# Drake's spellings load to the same fields: `directives:` for the arm, tool, table and
+# object (models/scenarios/box.yaml), `model_drivers:` for the rig's links
+# (docs/hardware.md §4) and `cameras: {camera0: CameraConfig}` for the camera.
 object: box
 pivot_distance: 0.66
 push_yaw: 0.0
@@ -53,3 +56,12 @@ camera:
   renderer: process
   # output_delay (s, absent: 0.9 / rate_hz): latency from a frame's capture to its output;
   # camera0.image_time gives the capture time. The inline renderer also accepts 0.
+# Drake's VisualizationConfig, applied when the station gets a Meshcat (simulate --meshcat,
+# and the replay that --out writes): the illustration alone, as a replay should show it.
+visualization:
+  publish_period: 0.015625
+  publish_illustration: true
+  publish_proximity: false
+  publish_contacts: false
+  publish_inertia: false
+# The rig's section (hardware:) is in models/scenarios/hardware.yaml.

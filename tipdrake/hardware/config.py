@@ -18,6 +18,8 @@ from pydrake.common.schema import Transform
 
 from tipdrake.control.safety_rules import SafetyConfig
 from tipdrake.eta import DEFAULT_ETA
+from tipdrake.hardware.egm_session import EgmSessionConfig
+from tipdrake.hardware.netft_driver import NetFtConfig
 from tipdrake.hardware.station import HardwareStationConfig
 from tipdrake.hardware.udp_tilt import UdpTiltConfig
 from tipdrake.objects import TAG_ID, TAG_SIZE
@@ -67,3 +69,34 @@ class HardwareConfig(HardwareStationConfig):
     # Diagram seconds per wall second. 1 on the real arm (anything else is refused unless
     # EGM is on loopback): a busy test machine runs `egm-sim --time-scale 0.5` and this 0.5.
     time_scale: float = 1.0
+
+
+@dataclass
+class EgmDriver:
+    """The arm's driver (scenario `model_drivers: {irb120: !EgmDriver ...}`): joint
+    positions streamed over ABB EGM, sampled and commanded every period_s. The Drake
+    hardware_sim spelling of `hardware.egm`, `hardware.egm_period_s` and
+    `hardware.stop_on_egm_fault`, which LoadScenario fills from it."""
+
+    session: EgmSessionConfig = field(default_factory=EgmSessionConfig)
+    period_s: float = 0.004
+    stop_on_fault: bool = True
+
+    def apply_to(self, hardware: HardwareStationConfig) -> None:
+        hardware.egm = self.session
+        hardware.egm_period_s = self.period_s
+        hardware.stop_on_egm_fault = self.stop_on_fault
+
+
+@dataclass
+class NetFtSensorDriver:
+    """The tool's F/T sensor driver (`model_drivers: {tool: !NetFtSensorDriver ...}`): an
+    ATI Net F/T streaming RDT records, sampled every period_s. The hardware_sim spelling of
+    `hardware.netft` and `hardware.ft_period_s`."""
+
+    sensor: NetFtConfig = field(default_factory=NetFtConfig)
+    period_s: float = 0.002
+
+    def apply_to(self, hardware: HardwareStationConfig) -> None:
+        hardware.netft = self.sensor
+        hardware.ft_period_s = self.period_s

@@ -11,21 +11,20 @@ rigid face flush with a compliant one aborts Drake).
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import (
-    CollisionFilterDeclaration,
-    MeshcatVisualizer,
-)
+from pydrake.geometry import CollisionFilterDeclaration
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import ModelDirective, ModelDirectives, ProcessModelDirectives
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
 )
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.lcm import ApplyLcmBusConfig
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     Demultiplexer,
     StateInterpolatorWithDiscreteDerivative,
 )
+from pydrake.visualization import ApplyVisualizationConfig
 
 from tipdrake.errors import UsageError
 from tipdrake.hardware.station import MakeHardwareStation
@@ -104,8 +103,8 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
 
     The scenario's automatic fields (object_pose, q0) are filled by ResolveScenario; the
     arm starts at q0, so command q0 at t = 0 for a still start.
-    meshcat: a pydrake Meshcat to visualize into (a MeshcatVisualizer named
-    "meshcat_visualizer" is added; see tipdrake.replay for recording).
+    meshcat: a pydrake Meshcat to visualize into, as scenario.visualization says (see
+    tipdrake.replay for recording).
     """
     if hardware:
         return MakeHardwareStation(scenario.hardware)
@@ -186,9 +185,10 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     if scenario.camera.enabled:
         add_camera(builder, plant, scene_graph, scenario)
     if meshcat is not None:
-        # One illustration visualizer, not ApplyVisualizationConfig: that adds LCM publishers
-        # and proximity, inertia and contact visualizers, which a replay would record too.
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat).set_name("meshcat_visualizer")
+        # The "default" bus opted out of LCM (no transport, nothing pumped): the station
+        # publishes to Meshcat alone.
+        buses = ApplyLcmBusConfig({scenario.visualization.lcm_bus: None}, builder)
+        ApplyVisualizationConfig(scenario.visualization, builder, lcm_buses=buses, meshcat=meshcat)
     diagram = builder.Build()
     diagram.set_name(f"tipdrake_station_{name}")
     return diagram

@@ -15,16 +15,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import (
     Box,
-    ClippingRange,
-    ColorRenderCamera,
-    DepthRange,
-    DepthRenderCamera,
     GeometryInstance,
     MakePhongIllustrationProperties,
     MakeRenderEngineVtk,
     PerceptionProperties,
-    RenderCameraCore,
-    RenderEngineVtkParams,
     Rgba,
     Role,
     SceneGraph,
@@ -36,7 +30,7 @@ from pydrake.multibody.plant import (
 from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
-from pydrake.systems.sensors import CameraInfo, ImageRgba8U, RgbdSensor
+from pydrake.systems.sensors import ImageRgba8U, RgbdSensor
 
 from tipdrake.errors import UsageError
 from tipdrake.objects import (
@@ -52,13 +46,12 @@ from tipdrake.station.placement import GetTippingSetup, resting_object_pose, wit
 from tipdrake.station.scenario import CAMERA_RENDERERS, CameraConfig, Scenario
 from tipdrake.systems.parallel_camera import CaptureTime, ProcessCamera
 
-RENDERER = "vtk"
 TAG_TEXTURE = "tag36h11_0.png"  # in models/objects: the catalogue tags' image (TAG_ID)
 
 
 def CameraIntrinsics(camera: CameraConfig) -> tuple[float, float, float, float]:
     """(fx, fy, cx, cy) in pixels of the simulated camera (square pixels, centred)."""
-    info = CameraInfo(camera.width, camera.height, camera.fov_y)
+    info = camera.to_drake(RigidTransform()).MakeCameras()[0].core().intrinsics()
     return info.focal_x(), info.focal_y(), info.center_x(), info.center_y()
 
 
@@ -212,6 +205,9 @@ def validate_camera(camera: CameraConfig) -> None:
 def add_camera(builder, plant, scene_graph, scenario: Scenario) -> None:
     """camera0: exports camera0.rgb_image and camera0.image_time (CameraConfig's timing).
 
+    Its render cameras come from Drake's CameraConfig (CameraConfig.to_drake, MakeCameras).
+    Not ApplyCameraConfig: with a latency it builds RgbdSensorAsync, whose render thread
+    fails here (eglMakeCurrent), and it always adds an LCM image publisher.
     scenario must be resolved (the process renderer's worker rebuilds the scene from it).
     """
     camera = scenario.camera
@@ -234,19 +230,11 @@ def add_camera(builder, plant, scene_graph, scenario: Scenario) -> None:
         builder.ExportOutput(sensor.GetOutputPort("rgb_image"), "camera0.rgb_image")
         builder.ExportOutput(sensor.GetOutputPort("image_time"), "camera0.image_time")
         return
-    scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
-    core = RenderCameraCore(
-        RENDERER,
-        CameraInfo(camera.width, camera.height, camera.fov_y),
-        ClippingRange(0.05, 5.0),
-        RigidTransform(),
-    )
-    sensor = RgbdSensor(
-        scene_graph.world_frame_id(),
-        CameraPoseOf(scenario),
-        ColorRenderCamera(core, False),
-        DepthRenderCamera(core, DepthRange(0.06, 4.9)),
-    )
+    config = camera.to_drake(CameraPoseOf(scenario))
+    scene_graph.AddRenderer(config.renderer_name, MakeRenderEngineVtk(config.renderer_class))
+    color, depth = config.MakeCameras()
+    X_WC = config.X_PB.GetDeterministicValue()
+    sensor = RgbdSensor(scene_graph.world_frame_id(), X_WC, color, depth)
     # RgbdSensorDiscrete renders colour, depth and labels on every tick whether used or
     # not; a hold on the colour port alone renders only what the tag tracker reads (a
     # third less rendering per frame, measured).

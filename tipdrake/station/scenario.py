@@ -11,16 +11,25 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
+from pydrake.geometry import RenderEngineVtkParams
+from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import (
     MultibodyPlantConfig,
 )
+from pydrake.systems.sensors import CameraConfig as DrakeCameraConfig
+from pydrake.visualization import VisualizationConfig
 
 from tipdrake.errors import UsageError
-from tipdrake.hardware.config import HardwareConfig
+from tipdrake.hardware.config import EgmDriver, HardwareConfig, NetFtSensorDriver
 from tipdrake.noise import WrenchNoiseConfig
 from tipdrake.objects import load_object_geometry, resolve_object
-from tipdrake.station.directives import ReadStationDirectives, upright_yaw
+from tipdrake.station.directives import (
+    ARM_MODEL,
+    TOOL_MODEL,
+    ReadStationDirectives,
+    upright_yaw,
+)
 
 
 @dataclass
@@ -66,6 +75,10 @@ class FtSensorConfig:
 
 
 CAMERA_RENDERERS = ("process", "inline")
+CAMERA_NAME = "camera0"
+RENDER_ENGINE = "vtk"
+CLIPPING = (0.05, 5.0)  # m, near and far: the colour camera's
+DEPTH_RANGE = (0.06, 4.9)  # m: inside CLIPPING, as CameraConfig requires (depth is unused)
 
 
 @dataclass
@@ -98,6 +111,66 @@ class CameraConfig:
         """The capture-to-output latency in s (output_delay, or its default)."""
         return 0.9 / self.rate_hz if self.output_delay is None else float(self.output_delay)
 
+    def to_drake(self, X_WC: RigidTransform) -> DrakeCameraConfig:
+        """camera0 as Drake's CameraConfig, posed at X_WC: the station makes its render
+        cameras with CameraConfig.MakeCameras, so the intrinsics are Drake's own."""
+        return DrakeCameraConfig(
+            name=CAMERA_NAME,
+            width=self.width,
+            height=self.height,
+            focal=DrakeCameraConfig.FovDegrees(y=float(np.degrees(self.fov_y))),
+            clipping_near=CLIPPING[0],
+            clipping_far=CLIPPING[1],
+            z_near=DEPTH_RANGE[0],
+            z_far=DEPTH_RANGE[1],
+            X_PB=Transform(X_WC),
+            renderer_name=RENDER_ENGINE,
+            renderer_class=RenderEngineVtkParams(),
+            fps=self.rate_hz,
+            output_delay=self.output_delay_s(),
+        )
+
+    @classmethod
+    def from_drake(cls, config: DrakeCameraConfig, renderer: str, distance: float):
+        """camera0 from Drake's CameraConfig (a scenario's `cameras: {camera0: ...}`).
+
+        The tag tracker reads colour from a centred pinhole with square pixels, rendered
+        with VTK from frame 0 on: a config that asks for anything else (depth or label
+        images, an off-centre principal point, a capture offset, another renderer) is bad
+        input rather than a camera silently different from the one asked for.
+        """
+        where = f"cameras.{CAMERA_NAME}"
+        default = DrakeCameraConfig()
+        if not config.rgb or config.depth or config.label:
+            raise UsageError(f"{where}: camera0 renders colour only (rgb: true, no depth/label)")
+        if config.center_x is not None or config.center_y is not None:
+            raise UsageError(f"{where}: the principal point is the image centre (no center_x/y)")
+        if abs(config.focal_x() - config.focal_y()) > 1e-9 * config.focal_y():
+            raise UsageError(f"{where}: pixels are square (focal x and y must agree)")
+        if config.capture_offset != 0.0:
+            raise UsageError(f"{where}: frames are captured from t = 0 (capture_offset 0)")
+        if config.renderer_class not in ("", "RenderEngineVtk") and not isinstance(
+            config.renderer_class, RenderEngineVtkParams
+        ):
+            raise UsageError(f"{where}: camera0 renders with VTK (renderer_class)")
+        if config.X_PB.base_frame not in (None, "", "world"):
+            raise UsageError(f"{where}: X_PB is in world (base_frame)")
+        for name in ("background", "clipping_near", "clipping_far", "z_near", "z_far"):
+            if getattr(config, name) != getattr(default, name):
+                raise UsageError(f"{where}: {name} is the station's, not configurable")
+        X_WC = config.X_PB.GetDeterministicValue() @ config.X_BC.GetDeterministicValue()
+        return cls(
+            enabled=True,
+            width=config.width,
+            height=config.height,
+            fov_y=float(2.0 * np.arctan(config.height / 2.0 / config.focal_y())),
+            rate_hz=config.fps,
+            distance=distance,
+            X_WC=Transform(X_WC),
+            renderer=renderer,
+            output_delay=config.output_delay,
+        )
+
 
 def _default_plant_config() -> MultibodyPlantConfig:
     # SAP softens any contact stiffer than its time step resolves (the near-rigid regime,
@@ -111,6 +184,14 @@ def _default_plant_config() -> MultibodyPlantConfig:
         contact_model="hydroelastic_with_fallback",
         discrete_contact_approximation="sap",
         sap_near_rigid_threshold=0.3,
+    )
+
+
+def _default_visualization() -> VisualizationConfig:
+    # The illustration alone: a replay records whatever is published, and proximity
+    # geometry, inertia ellipsoids and contact forces would hide the object in it.
+    return VisualizationConfig(
+        publish_proximity=False, publish_inertia=False, publish_contacts=False
     )
 
 
@@ -138,7 +219,15 @@ class Scenario:
     MakeStation(..., hardware=True) use; unused in simulation.
     directives: more models for the simulated scene in Drake's model-directive form
     (fixtures, clutter, a camera mount), added after the arm, tool, table and object, with
-    package://tipdrake_models/ resolvable; their contact properties are their own.
+    package://tipdrake_models/ resolvable; their contact properties are their own. They
+    may also spell the arm, tool, table and object (tipdrake.station.directives).
+    model_drivers: the rig's links in Drake hardware_sim's spelling, `irb120: !EgmDriver`
+    and `tool: !NetFtSensorDriver`, read into `hardware` at load; a simulation does not
+    open them (the plant stands in for the arm, ft_sensor for the sensor).
+    cameras: camera0 as Drake's CameraConfig (`cameras: {camera0: {...}}`), read into
+    `camera` at load (CameraConfig.from_drake; camera.renderer and distance still apply).
+    visualization: Drake's VisualizationConfig, applied (ApplyVisualizationConfig) when the
+    station gets a Meshcat; its lcm_bus is opted out of LCM, so nothing reaches a network.
     """
 
     object: str = "box"
@@ -159,6 +248,9 @@ class Scenario:
     camera: CameraConfig = field(default_factory=CameraConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     directives: list[ModelDirective] = field(default_factory=list)
+    model_drivers: dict[str, EgmDriver | NetFtSensorDriver] = field(default_factory=dict)
+    cameras: dict[str, DrakeCameraConfig] = field(default_factory=dict)
+    visualization: VisualizationConfig = field(default_factory=_default_visualization)
 
     @property
     def push_direction_W(self) -> np.ndarray:
@@ -185,14 +277,34 @@ def LoadScenario(
 
 def WithStationFields(scenario: Scenario) -> Scenario:
     """The scenario with the station's models that its directives spell (the arm's base,
-    the table, the object and its pose) moved into the named fields, and the directives
-    left with the scene's other models (tipdrake.station.directives). The object's
-    height is the table's: it stands on the table whatever z its pose gives."""
+    the table, the object and its pose) moved into the named fields, the directives left
+    with the scene's other models (tipdrake.station.directives), its model_drivers moved
+    into `hardware` and its cameras into `camera`. The object's height is the table's: it
+    stands on the table whatever z its pose gives."""
     found = ReadStationDirectives(scenario.directives)
-    if len(found.others) == len(scenario.directives):
+    if (
+        len(found.others) == len(scenario.directives)
+        and not scenario.model_drivers
+        and not scenario.cameras
+    ):
         return scenario
     scenario = copy.deepcopy(scenario)
     scenario.directives = found.others
+    drivers = {ARM_MODEL: EgmDriver, TOOL_MODEL: NetFtSensorDriver}
+    for name, driver in scenario.model_drivers.items():
+        if not isinstance(driver, drivers.get(name, ())):
+            raise UsageError(
+                f"model_drivers: no !{type(driver).__name__} for {name!r}: the station drives"
+                " irb120 with !EgmDriver and the tool's F/T sensor with !NetFtSensorDriver"
+            )
+        driver.apply_to(scenario.hardware)
+    scenario.model_drivers = {}
+    for name, config in scenario.cameras.items():
+        if name != CAMERA_NAME:
+            raise UsageError(f"cameras: the station has one camera, {CAMERA_NAME}, not {name!r}")
+        camera = scenario.camera
+        scenario.camera = CameraConfig.from_drake(config, camera.renderer, camera.distance)
+    scenario.cameras = {}
     if found.robot_base is not None:
         scenario.robot_base = found.robot_base
     if found.table is not None:
