@@ -174,3 +174,10 @@ def test_directives_add_models_to_the_simulated_scene_and_survive_a_yaml_round_t
     # The process camera's worker rebuilds the scene from the scenario's YAML.
     again = LoadScenario(data=yaml_dump_typed(ResolveScenario(scenario)))
     assert [d.add_model.name for d in again.directives if d.add_model] == ["fixture"]
+
+
+def test_default_yaml_lists_the_defaults():
+    from pydrake.common.yaml import yaml_dump_typed
+
+    listed = LoadScenario(filename=str(models_dir() / "scenarios" / "default.yaml"))
+    assert yaml_dump_typed(listed) == yaml_dump_typed(Scenario())
