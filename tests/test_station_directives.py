@@ -4,7 +4,6 @@ and object as directives or with the named fields, and both load to the same sce
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_dump_typed
-from pydrake.math import RigidTransform, RollPitchYaw
 
 from tipdrake.errors import UsageError
 from tipdrake.objects import models_dir
@@ -161,7 +160,25 @@ def test_bad_station_directives_are_one_line_usage_errors(data, message):
 
 
 def test_other_directives_pass_through_untouched():
-    found = ReadStationDirectives(LoadScenario(data=NAMED_BOX).directives)
-    assert found.others == [] and found.object is None
-    X = RigidTransform(RollPitchYaw(0, 0, 0.3), [0.5, 0.1, 0.0])
-    assert X.rotation().matrix()[2, 2] == pytest.approx(1.0)
+    spelled = LoadScenario(filename=str(models_dir() / "scenarios" / "box.yaml"))
+    fixture = StationDirectives(Scenario(object="heart"))[-1]  # the object: a model like any
+    fixture.add_model.name = "second_box"
+    found = ReadStationDirectives([*StationDirectives(spelled), fixture])
+    assert found.others == [fixture] and found.object == "box"
+
+
+def test_a_fixture_may_weld_to_the_stations_table():
+    data = """
+directives:
+- add_model: {name: stop, file: package://tipdrake_models/objects/box.sdf}
+- add_weld:
+    parent: table::table
+    child: stop::box
+    X_PC: {translation: [0.6, 0.3, 0.0]}
+"""
+    scenario = LoadScenario(data=data)
+    assert [d.add_model.name for d in scenario.directives if d.add_model] == ["stop"]
+    plant = MakeStation(scenario).GetSubsystemByName("plant")
+    stop = plant.GetBodyByName("box", plant.GetModelInstanceByName("stop"))
+    X_WS = stop.EvalPoseInWorld(plant.CreateDefaultContext())
+    np.testing.assert_allclose(X_WS.translation(), [1.0, 0.3, 0.0], atol=1e-12)  # table at x 0.4
