@@ -129,6 +129,32 @@ def test_dry_run_with_nothing_listening_refuses_with_one_line(tmp_path, capsys):
     assert "EGM" in result["reason"]
 
 
+def test_a_rig_spelled_with_model_drivers_passes_the_same_dry_run(tmp_path, capsys):
+    egm, netft, tilt = free_udp_ports(3)
+    named = LoadHardwareScenario(str(hardware_yaml(tmp_path, egm, netft, tilt)))
+    spelled = tmp_path / "drivers.yaml"
+    spelled.write_text(
+        "object: box\n"
+        f"object_pose: {{x: {named.object_pose.x}, y: 0.0, yaw: 0.0}}\n"
+        f"q0: {list(named.q0)}\n"
+        "model_drivers:\n"
+        "  irb120: !EgmDriver\n"
+        f"    session: {{port: {egm}, comm_timeout_s: {named.hardware.egm.comm_timeout_s}}}\n"
+        "  tool: !NetFtSensorDriver\n"
+        f"    sensor: {{port: {netft}}}\n"
+        "hardware:\n"
+        f"  tilt: !UdpTiltConfig {{port: {tilt}}}\n"
+        f"  ft_stale_s: {named.hardware.ft_stale_s}\n"
+    )
+    loaded = LoadHardwareScenario(str(spelled))
+    assert (loaded.hardware.egm.port, loaded.hardware.netft.port) == (egm, netft)
+    with emulated_rig(egm, netft, tilt, np.asarray(named.q0)):
+        code = main(["run", "--scenario", str(spelled), "--dry-run"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "status: OK" in out and "motors ON" in out
+
+
 @pytest.mark.parametrize("offset_deg", [0.0, 2.0])
 def test_dry_run_checks_joints_against_q0_and_never_moves_the_arm(tmp_path, capsys, offset_deg):
     egm, netft, tilt = free_udp_ports(3)
