@@ -230,10 +230,10 @@ def add_camera(builder, plant, scene_graph, scenario: Scenario) -> None:
         builder.ExportOutput(sensor.GetOutputPort("rgb_image"), "camera0.rgb_image")
         builder.ExportOutput(sensor.GetOutputPort("image_time"), "camera0.image_time")
         return
-    config = camera.to_drake(CameraPoseOf(scenario))
+    X_WC = CameraPoseOf(scenario)
+    config = camera.to_drake(X_WC)
     scene_graph.AddRenderer(config.renderer_name, MakeRenderEngineVtk(config.renderer_class))
     color, depth = config.MakeCameras()
-    X_WC = config.X_PB.GetDeterministicValue()
     sensor = RgbdSensor(scene_graph.world_frame_id(), X_WC, color, depth)
     # RgbdSensorDiscrete renders colour, depth and labels on every tick whether used or
     # not; a hold on the colour port alone renders only what the tag tracker reads (a

@@ -8,7 +8,7 @@ pose, the tipping setup) works from them before any plant exists, and one form i
 keeps the two spellings from disagreeing.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +114,7 @@ class StationModels:
     table: tuple[float, float, float, float] | None = None
     object: str | None = None
     object_pose: RigidTransform | None = None
-    others: list[ModelDirective] | None = None
+    others: list[ModelDirective] = field(default_factory=list)
 
 
 def ReadStationDirectives(directives: list[ModelDirective]) -> StationModels:
@@ -124,7 +124,7 @@ def ReadStationDirectives(directives: list[ModelDirective]) -> StationModels:
     ArmDirectives welds it (the kinematics and the F/T model assume both); a station model
     that is added must be welded (the object excepted: a free body) and be added once.
     """
-    found = StationModels(others=[])
+    found = StationModels()
     added: dict[str, AddModel] = {}
     welded: dict[str, AddWeld] = {}
     weld_of = {
