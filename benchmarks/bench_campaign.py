@@ -50,8 +50,11 @@ REPO = Path(__file__).resolve().parents[1]
 # Runs in the baseline's interpreter: its own API (TrialConfig, run_trial) on the trial.
 BASELINE_TRIAL = """
 import json, sys, time
-from tipdrake.closed_loop import TrialConfig, check_feasibility
-from tipdrake.experiments import run_trial
+# An editable install of the current tree maps `tipdrake` through a meta-path finder that
+# comes before PYTHONPATH: without it, the baseline's tree (on the path) is what imports.
+sys.meta_path[:] = [f for f in sys.meta_path
+                    if not getattr(f, "__module__", "").startswith("__editable__")]
+from tipdrake.experiments import TrialConfig, check_feasibility, run_trial
 from tipdrake.station import GetTippingSetup, LoadScenario, ResolveScenario
 job = json.loads(sys.argv[1])
 start = time.perf_counter()
