@@ -30,11 +30,8 @@ FAULT_DELAY_RANGE = (0.5, 6.0)  # s into the push
 CONTROLLERS = ("mpc", "constant")
 # A campaign trial is `simulate`'s, with settings that save time where it buys nothing
 # (benchmarks/bench_campaign.py measures throughput and accuracy against the code the
-# campaigns issue started from; docs/performance.md).
-# s, the plant's step (the station's is 1 ms), as long as the F/T's 500 Hz sample period.
-# It holds light objects still on low-friction tables (tests/test_station_table.py), which
-# it did not before the table top had its contact margin.
-PLANT_STEP_S = 0.002
+# campaigns issue started from; docs/performance.md). The plant keeps the station's 1 ms
+# step: light objects are not simulated faithfully at 2 ms.
 # m, the fingertip ball's hydroelastic resolution hint (its model's is 4 mm)
 FINGERTIP_MESH_M = 0.006
 # m between the ball and the face at the start: a simulated face is where its model says

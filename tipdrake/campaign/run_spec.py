@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from tipdrake.campaign.objects import object_sdf
-from tipdrake.campaign.plan import HOLD_S, PLANT_STEP_S, START_GAP_M, TrialSpec
+from tipdrake.campaign.plan import HOLD_S, START_GAP_M, TrialSpec
 from tipdrake.control.safety_rules import FaultCode
 from tipdrake.faults import FaultKind
 from tipdrake.files import write_text_atomic
@@ -148,7 +148,6 @@ def prepare_trial(spec: TrialSpec, objects_dir: Path, row: dict):
     scenario.fingertip_mesh_resolution = spec.fingertip_mesh_m
     scenario.fingertip_friction = spec.fingertip_friction
     scenario.start_gap = START_GAP_M
-    scenario.plant.time_step = PLANT_STEP_S
     row["stage"] = "before_motion"
     try:
         # Resolved once (the push-start IK), so the checks and the trial do not redo it

@@ -5,8 +5,8 @@ Why the choices: the arm is position controlled by in-plant PD (needs SAP or lag
 fed through a StateInterpolatorWithDiscreteDerivative so the input is positions only, like
 EGM. Gravity is off on the arm (a real IRB120 compensates its own weight) but on for the
 tool, so the untared sensor sees the tool weight as the real one does. Objects are rigid
-hydroelastic on the table's compliant half-space (the pivot edge barely sinks) and start
-1e-6 m above it (a rigid face flush with a compliant one aborts Drake).
+hydroelastic on a compliant slab (pivot edge barely sinks) and start 1e-6 m above it (a
+rigid face flush with a compliant one aborts Drake).
 """
 
 import numpy as np
@@ -33,7 +33,6 @@ from tipdrake.station.arm import drive_arm, make_parser
 from tipdrake.station.camera import add_camera, add_camera_tag, camera_tag
 from tipdrake.station.contact import (
     complete_object_contact,
-    make_table_top_compliant,
     object_friction,
     set_mesh_resolution,
     set_pair_friction,
@@ -136,7 +135,6 @@ def MakeStation(scenario: Scenario, meshcat=None, hardware: bool = False) -> Dia
     complete_object_contact(scene_graph, plant, object_geometries)
     mu_object = object_friction(scene_graph, object_geometries)
     table_geometries = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("table", table))
-    make_table_top_compliant(scene_graph, plant, table_geometries)
     finger_geometries = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("finger", tool))
     set_pair_friction(scene_graph, plant, table_geometries, scenario.table_friction, mu_object)
     set_pair_friction(scene_graph, plant, finger_geometries, scenario.fingertip_friction, mu_object)

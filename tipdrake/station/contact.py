@@ -1,18 +1,13 @@
 """Contact properties the station sets on parsed models: pair friction from the scenario,
-the finger's hydroelastic resolution, the table top's compliance, and the contact a plain
-SDF does not declare.
+the finger's hydroelastic resolution, and the contact a plain SDF does not declare.
 
 Drake combines two geometries' coefficients, so the scenario's pair values are reached by
 setting one side against the other's.
 """
 
-import logging
-
 import numpy as np
 from pydrake.geometry import (
-    AddCompliantHydroelasticPropertiesForHalfSpace,
     AddRigidHydroelasticProperties,
-    HalfSpace,
     RoleAssign,
 )
 from pydrake.multibody.plant import (
@@ -52,38 +47,6 @@ def _replace_proximity_property(scene_graph, plant, geometry_ids, group, name, v
         props = inspector.GetProximityProperties(geometry_id)
         props.UpdateProperty(group, name, value)
         scene_graph.AssignRole(plant.get_source_id(), geometry_id, props, RoleAssign.kReplace)
-
-
-# m: the compliant table top's slab thickness. A half-space's pressure grows as
-# E depth / thickness; half the 5 cm slab's height gives the pressure gradient the slab's
-# own compliant box had at its top face.
-TABLE_SLAB_THICKNESS = 0.025
-
-
-def make_table_top_compliant(scene_graph, plant, geometry_ids) -> None:
-    """Make the table's half-spaces compliant hydroelastic with TABLE_SLAB_THICKNESS, at
-    the modulus the table's SDF gives them: SDFormat has no tag for the slab thickness
-    Drake needs for a compliant half-space."""
-    inspector = scene_graph.model_inspector()
-    for geometry_id in geometry_ids:
-        if not isinstance(inspector.GetShape(geometry_id), HalfSpace):
-            continue
-        props = inspector.GetProximityProperties(geometry_id)
-        modulus = props.GetProperty("hydroelastic", "hydroelastic_modulus")
-        props.RemoveProperty("hydroelastic", "hydroelastic_modulus")
-        AddCompliantHydroelasticPropertiesForHalfSpace(TABLE_SLAB_THICKNESS, modulus, props)
-        scene_graph.AssignRole(plant.get_source_id(), geometry_id, props, RoleAssign.kReplace)
-
-
-class _NoDeformableHalfSpaceNote(logging.Filter):
-    """Drops Drake's note that a half-space takes no part in deformable contact, which it
-    logs for the table top on every build: the station has no deformable bodies."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "half spaces are not currently supported for deformable" not in record.getMessage()
-
-
-logging.getLogger("drake").addFilter(_NoDeformableHalfSpaceNote())
 
 
 # m: the resolution hint a plain SDF's round collision shapes get as rigid hydroelastic

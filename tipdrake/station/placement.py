@@ -25,7 +25,7 @@ from tipdrake.station.arm import (
 )
 from tipdrake.station.scenario import PlanarPose, Scenario, WithStationFields
 
-START_CLEARANCE = 1e-6  # m between the object's bottom and the table top at t = 0
+START_CLEARANCE = 1e-6  # m between the object's bottom and the slab at t = 0
 
 
 def pose_transform(pose: PlanarPose) -> RigidTransform:
