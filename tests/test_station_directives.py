@@ -94,6 +94,23 @@ directives:
     assert automatic.object == str(sdf) and automatic.object_pose is None
 
 
+def test_an_object_path_with_a_space_builds_and_reads_back(tmp_path):
+    """Drake reads a file:// URL's path verbatim, so the directive keeps the space."""
+    folder = tmp_path / "my objects"
+    folder.mkdir()
+    sdf = folder / "offset.sdf"
+    sdf.write_text(OFFSET_BODY)
+    scenario = LoadScenario(data=f"object: {sdf}")
+    scenario.camera.enabled = False
+    plant = MakeStation(scenario).GetSubsystemByName("plant")
+    assert plant.HasModelInstanceNamed("object")
+    (directive,) = [
+        d for d in StationDirectives(scenario) if d.add_model and d.add_model.name == "object"
+    ]
+    assert directive.add_model.file == f"file://{sdf}"
+    assert ReadStationDirectives([directive]).object == str(sdf)
+
+
 def test_a_station_built_from_directives_rests_the_object_on_the_table():
     scenario = LoadScenario(filename=str(models_dir() / "scenarios" / "box.yaml"))
     station = MakeStation(scenario)

@@ -62,11 +62,13 @@ def TableDirectives(X_WT: RigidTransform) -> list[ModelDirective]:
 
 
 def object_url(object_name_or_path: str) -> str:
-    """The object's model URL: package:// for a catalogue object, else file://."""
+    """The object's model URL: package:// for a catalogue object, else file:// and the
+    absolute path as it is (Drake reads a file:// URL's path verbatim: a percent-encoded
+    space, as Path.as_uri writes it, would name another file)."""
     if object_name_or_path in OBJECTS:
         relative = OBJECTS[object_name_or_path].sdf_path.relative_to(models_dir())
         return f"package://{PACKAGE_NAME}/{relative.as_posix()}"
-    return Path(object_name_or_path).expanduser().resolve().as_uri()
+    return f"file://{Path(object_name_or_path).expanduser().resolve().as_posix()}"
 
 
 def ObjectDirective(
