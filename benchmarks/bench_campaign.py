@@ -50,8 +50,9 @@ REPO = Path(__file__).resolve().parents[1]
 # Runs in the baseline's interpreter: its own API (TrialConfig, run_trial) on the trial.
 BASELINE_TRIAL = """
 import json, sys, time
-# An editable install of the current tree maps `tipdrake` through a meta-path finder that
-# comes before PYTHONPATH: without it, the baseline's tree (on the path) is what imports.
+# The baseline's tree is first on the path; an editable install of the current tree adds
+# a meta-path finder that would serve any module the baseline lacks from the current tree.
+# Without it, such a module fails to import instead of mixing the two codes.
 sys.meta_path[:] = [f for f in sys.meta_path
                     if not getattr(f, "__module__", "").startswith("__editable__")]
 from tipdrake.experiments import TrialConfig, check_feasibility, run_trial

@@ -96,6 +96,13 @@ def _object_from_url(url: str) -> str:
     )
 
 
+def _world_weld(weld: AddWeld) -> AddWeld:
+    """The weld, which must hold its child to world; UsageError otherwise."""
+    if weld.parent != "world" or weld.X_PC.base_frame not in (None, "", "world"):
+        raise UsageError(f"directives: {weld.child} must be welded to world")
+    return weld
+
+
 def upright_yaw(X: RigidTransform, what: str) -> float:
     """The yaw (rad about z) of a pose that must stand upright; UsageError otherwise."""
     R = X.rotation().matrix()
@@ -154,10 +161,7 @@ def ReadStationDirectives(directives: list[ModelDirective]) -> StationModels:
         if weld is not None and weld.X_PC is None:
             raise UsageError(f"directives: the weld of {weld.child} needs X_PC")
     if ARM_MODEL in welded:
-        weld = welded[ARM_MODEL]
-        if weld.parent != "world" or weld.X_PC.base_frame not in (None, "", "world"):
-            raise UsageError(f"directives: {ARM_BASE_FRAME} must be welded to world")
-        found.robot_base = weld.X_PC
+        found.robot_base = _world_weld(welded[ARM_MODEL]).X_PC
     if TOOL_MODEL in welded:
         weld = welded[TOOL_MODEL]
         X = weld.X_PC.GetDeterministicValue()
@@ -167,10 +171,7 @@ def ReadStationDirectives(directives: list[ModelDirective]) -> StationModels:
                 " X_PC {rotation: !Rpy {deg: [0, 90, 0]}}"
             )
     if TABLE_MODEL in welded:
-        weld = welded[TABLE_MODEL]
-        if weld.parent != "world" or weld.X_PC.base_frame not in (None, "", "world"):
-            raise UsageError(f"directives: {TABLE_TOP_FRAME} must be welded to world")
-        X_WT = weld.X_PC.GetDeterministicValue()
+        X_WT = _world_weld(welded[TABLE_MODEL]).X_PC.GetDeterministicValue()
         x, y, z = X_WT.translation()
         found.table = (float(x), float(y), upright_yaw(X_WT, "the table"), float(z))
     if OBJECT_MODEL in added:
