@@ -4,7 +4,13 @@ where it stopped, and the local and Ray engines give the same rows for the same 
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 
 from tipdrake.campaign import store
@@ -78,3 +84,57 @@ def test_ray_gives_the_local_engines_rows(local_campaign, tmp_path):
     assert json.dumps(strip(remote), sort_keys=True, default=str) == json.dumps(
         strip(local), sort_keys=True, default=str
     )
+
+
+def _spawned_workers(pid: int) -> set[int]:
+    """The pool workers among a process's children (Linux /proc)."""
+    children = Path(f"/proc/{pid}/task/{pid}/children")
+    workers = set()
+    for child in children.read_text().split() if children.exists() else []:
+        try:
+            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                workers.add(int(child))
+        except OSError:
+            continue  # it exited meanwhile
+    return workers
+
+
+def _alive(pid: int) -> bool:
+    # /proc shows a zombie (exited, not yet reaped) as state Z
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc (Linux)")
+def test_sigterm_stops_the_pool_workers_and_keeps_the_table_readable(tmp_path):
+    """`kill PID` reaches the command alone, not its process group as Ctrl-C does: the
+    command must stop its own workers, which would otherwise run on at full CPU."""
+    out = tmp_path / "c"
+    args = ["campaign", "--n", "4", "--seed", "2", "--objects", "box", "--jobs", "2"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "tipdrake.cli", *args, "--out", str(out)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while len(workers := _spawned_workers(proc.pid)) < 2:
+            assert proc.poll() is None and time.monotonic() < deadline, "no workers started"
+            time.sleep(0.1)
+        time.sleep(5.0)  # into their trials (importing Drake takes about 2 s)
+        finished = store.finished(out)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143
+    assert err.strip().splitlines()[-1] == "tipdrake campaign: terminated"
+    deadline = time.monotonic() + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(w) for w in workers)
+    assert store.finished(out) == finished  # the running trials were stopped, not awaited
+    written = sorted((out / store.ROWS_DIR).iterdir())  # no temporary, no half-written row
+    assert all(p.stem.isdigit() and p.suffix == ".parquet" for p in written)
+    assert all(pq.read_table(p).num_rows == 1 for p in written)

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 
-from tipdrake.errors import UsageError
+from tipdrake.errors import Terminated, UsageError
 
 # Order is the order shown in `tipdrake --help`.
 _COMMAND_MODULES = (
@@ -65,6 +66,7 @@ def _join_dash_values(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(_join_dash_values(sys.argv[1:] if argv is None else argv))
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         return int(args.handler(args) or 0)
     except UsageError as e:
@@ -74,9 +76,18 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{e.filename}: " if e.filename else ""
         print(f"tipdrake {args.command}: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"tipdrake {args.command}: terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"tipdrake {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_terminated(signum: int, frame) -> None:
+    raise Terminated
 
 
 if __name__ == "__main__":

@@ -7,3 +7,9 @@ class UsageError(Exception):
 
 class TrialFormatError(UsageError):
     """A trial log that does not follow tipdrake-trial/1; the message names file, row, column."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread: a `kill PID` unwinds like Ctrl-C, so `finally`
+    blocks stop what the command started (a campaign's worker processes, the robot's
+    command) instead of the process vanishing mid-write. Exit 143."""

@@ -29,14 +29,20 @@ def run_local(
             on_row(run_spec(spec, objects_dir))
         return
     context = multiprocessing.get_context("spawn")
+    others = set(multiprocessing.active_children())
     with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
         futures = [pool.submit(run_spec, spec, objects_dir) for spec in specs]
         try:
             for future in cf.as_completed(futures):
                 on_row(future.result())
         except BaseException:
+            # Interrupted (Ctrl-C, SIGTERM) or on_row failed: a running trial's row would
+            # be lost anyway, and the pool's shutdown would wait for it. Python 3.11's pool
+            # has no terminate, so its workers are the children started since it opened.
             for future in futures:
                 future.cancel()
+            for worker in set(multiprocessing.active_children()) - others:
+                worker.terminate()
             raise
 
 
