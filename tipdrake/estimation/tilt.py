@@ -98,7 +98,8 @@ def refine_tilt(
     The fit has five unknowns: the standoff c, the face's compliance k, the arm's yield a
     (with `push_grid`, the force along the push; else 0), what is left of the tag's zero
     offset after rest zeroing (d0, with that zeroing's standard error as a prior) and the
-    tag's scale. `prior`, from the contact's loading ramp (where the ball first touched the
+    tag's scale, at most 1 (a tracker off the pivot axis reads the tilt low, so a tag that
+    reads high says the kinematic constants are off, and they are refitted to it). `prior`, from the contact's loading ramp (where the ball first touched the
     face and how stiff the contact is), anchors c and k + a mechanically: the tag then only
     has to confirm the tilt's shape, not supply its zero. The split of k + a has a prior at
     its middle (ARM_SHARE), which a short tilt range leaves it at. `rest_count`: how many
@@ -167,15 +168,28 @@ def refine_tilt(
 
     # Gauss-Newton on five parameters, vectorised: a handful of iterations converge and
     # cost microseconds, where scipy.optimize's per-call overhead would dominate the budget.
-    for _ in range(10):
-        fitted, J = model(params)
-        r = y - fitted
-        step = np.linalg.solve(
-            J.T @ J + P + 1e-12 * np.eye(5), J.T @ r + Lw.T @ (w * (mu - L @ params))
-        )
-        params = params + step
-        if abs(step[0]) < 1e-10:
-            break
+    def solve(params, P, Lw, w):
+        for _ in range(10):
+            fitted, J = model(params)
+            r = y - fitted
+            step = np.linalg.solve(
+                J.T @ J + P + 1e-12 * np.eye(5), J.T @ r + Lw.T @ (w * (mu - L @ params))
+            )
+            params = params + step
+            if abs(step[0]) < 1e-10:
+                break
+        return params
+
+    start = params
+    params = solve(start, P, Lw, w)
+    if params[4] > 1.0:
+        # A projection reads the tilt low, never high: a scale above 1 is the kinematic
+        # constants' error leaking into it, so the scale is held at 1 and they are refitted.
+        w = w.copy()
+        w[4] = 1e6
+        Lw = L * w[:, None]
+        P = Lw.T @ Lw
+        params = solve(start, P, Lw, w)
     fitted, J = model(params)
     c, k, a, d0, scale = params
     resid = y - fitted
