@@ -99,8 +99,9 @@ def refine_tilt(
     (with `push_grid`, the force along the push; else 0), what is left of the tag's zero
     offset after rest zeroing (d0, with that zeroing's standard error as a prior) and the
     tag's scale, at most 1 (a tracker off the pivot axis reads the tilt low, so a tag that
-    reads high says the kinematic constants are off, and they are refitted to it). `prior`, from the contact's loading ramp (where the ball first touched the
-    face and how stiff the contact is), anchors c and k + a mechanically: the tag then only
+    reads high says the kinematic constants are off, and they are refitted to it).
+    `prior`, from the contact's loading ramp (where the ball first touched the face and how
+    stiff the contact is), anchors c and k + a mechanically: the tag then only
     has to confirm the tilt's shape, not supply its zero. The split of k + a has a prior at
     its middle (ARM_SHARE), which a short tilt range leaves it at. `rest_count`: how many
     frames the camera took at rest, if more than `rest` flags (a tag whose reading does not
