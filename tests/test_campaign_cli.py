@@ -7,6 +7,7 @@ import json
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -138,3 +139,18 @@ def test_sigterm_stops_the_pool_workers_and_keeps_the_table_readable(tmp_path):
     written = sorted((out / store.ROWS_DIR).iterdir())  # no temporary, no half-written row
     assert all(p.stem.isdigit() and p.suffix == ".parquet" for p in written)
     assert all(pq.read_table(p).num_rows == 1 for p in written)
+
+
+def test_a_command_run_from_a_thread_leaves_sigterm_to_the_process(tmp_path):
+    """Only the main thread may set a signal handler: a command run from another thread
+    (the hardware tests run egm-sim so) must work and leave SIGTERM as it was."""
+    before = signal.getsignal(signal.SIGTERM)
+    result = {}
+    missing = str(tmp_path / "no_such.csv")
+    thread = threading.Thread(target=lambda: result.setdefault("rc", main(["estimate", missing])))
+    thread.start()
+    thread.join(60)
+    assert result["rc"] == 2
+    assert signal.getsignal(signal.SIGTERM) is before
+    assert main(["estimate", missing]) == 2  # and from the main thread, restored after
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -12,6 +12,7 @@ import argparse
 import importlib
 import signal
 import sys
+import threading
 
 from tipdrake.errors import Terminated, UsageError
 
@@ -66,7 +67,10 @@ def _join_dash_values(argv: list[str]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(_join_dash_values(sys.argv[1:] if argv is None else argv))
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    # Only the main thread may set a handler; a thread running a command (the hardware
+    # tests run egm-sim so) leaves SIGTERM to whoever owns the process.
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
     try:
         return int(args.handler(args) or 0)
     except UsageError as e:
@@ -83,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tipdrake {args.command}: interrupted", file=sys.stderr)
         return 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if in_main:  # None: the handler before was not Python's, and the default is restored
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 def _raise_terminated(signum: int, frame) -> None:
