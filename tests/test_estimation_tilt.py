@@ -11,6 +11,10 @@ COMPLIANCE = 2e-4  # m/N, k
 RHO = 0.15  # m, the ball centre's distance from the pivot
 
 
+def _tipping(t: np.ndarray) -> np.ndarray:
+    return (t > 1.5) & (t < 10.5)
+
+
 def _frames(tag_scale: float, seed: int = 0):
     """A push to 6 deg and its retract on the estimator's 500 Hz grid, the tag at 30 Hz
     reading tag_scale x the contact kinematics' tilt with 0.02 deg of noise. The force falls
@@ -28,7 +32,7 @@ def _frames(tag_scale: float, seed: int = 0):
     tag = tag_scale * np.interp(t_frames, t, theta)
     tag = tag + rng.normal(0.0, np.deg2rad(0.02), t_frames.size)
     rest = t_frames < 0.4
-    tipping = (t_frames > 1.5) & (t_frames < 10.5)
+    tipping = _tipping(t_frames)
     fallback = np.interp(t, t_frames, tag)
     return t_frames, tag, rest, tipping, t, x, z, n, fallback, theta
 
@@ -39,7 +43,7 @@ def test_a_tag_reading_low_is_a_camera_off_the_pivot_axis(tag_scale):
     est = refine_tilt(*args)
     assert est.source == "kinematic", est.note
     assert est.scale == pytest.approx(tag_scale, abs=2e-3)
-    tipping = (args[4] > 1.5) & (args[4] < 10.5)
+    tipping = _tipping(args[4])
     assert np.abs(est.theta - theta)[tipping].max() < np.deg2rad(0.02)
 
 
@@ -52,6 +56,6 @@ def test_a_tag_reading_high_holds_the_scale_at_one_and_bends_the_kinematics_to_i
     est = refine_tilt(*args)
     assert est.source == "kinematic", est.note
     assert est.scale == pytest.approx(1.0, abs=1e-6)
-    tipping = (args[4] > 1.5) & (args[4] < 10.5)
+    tipping = _tipping(args[4])
     slope = np.polyfit(theta[tipping], est.theta[tipping], 1)[0]
     assert slope > 1.003

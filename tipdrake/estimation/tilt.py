@@ -32,6 +32,8 @@ TAG_SCALE_SD = 0.03
 # A scale further from 1 is not a camera's misalignment (cos 18 deg) but a tag that sees
 # less rotation than the kinematics imply: the object slides, or the face is not planar.
 MAX_TAG_SCALE_ERROR = 0.05
+# The prior weight (in units of the tag's noise per unit of scale) that holds the scale at 1.
+SCALE_HELD_WEIGHT = 1e6
 # The arm's share of the loading ramp's compliance (mean, SD): a stiff arm gives none and
 # a yielding one most of it (a real rig's fitted -1.7...+0.5 mm/N), so the prior is the
 # middle. Without a loading ramp the arm's yield has a prior of 0 +- ARM_YIELD_SD (m/N).
@@ -148,11 +150,9 @@ def refine_tilt(
     if push_grid is None:
         mu[2], se[2] = 0.0, 1e-12 * white  # no push force: no arm yield to fit
     w = np.where(np.isfinite(se), white / se, 0.0)
-    Lw = L * w[:, None]
-    P = Lw.T @ Lw
-    params = np.array([mu[0], (1 - ARM_SHARE[0]) * mu[1], mu[2], 0.0, 1.0])
+    start = np.array([mu[0], (1 - ARM_SHARE[0]) * mu[1], mu[2], 0.0, 1.0])
     if push_grid is None:
-        params[1] = mu[1]
+        start[1] = mu[1]
 
     def model(params):
         c, k, a, d0, scale = params
@@ -169,28 +169,26 @@ def refine_tilt(
 
     # Gauss-Newton on five parameters, vectorised: a handful of iterations converge and
     # cost microseconds, where scipy.optimize's per-call overhead would dominate the budget.
-    def solve(params, P, Lw, w):
+    def solve(w):
+        """The fit with the priors weighted by w, and their normal matrix (the covariance's)."""
+        Lw = L * w[:, None]
+        P = Lw.T @ Lw
+        fit = start
         for _ in range(10):
-            fitted, J = model(params)
-            r = y - fitted
+            fitted, J = model(fit)
             step = np.linalg.solve(
-                J.T @ J + P + 1e-12 * np.eye(5), J.T @ r + Lw.T @ (w * (mu - L @ params))
+                J.T @ J + P + 1e-12 * np.eye(5), J.T @ (y - fitted) + Lw.T @ (w * (mu - L @ fit))
             )
-            params = params + step
+            fit = fit + step
             if abs(step[0]) < 1e-10:
                 break
-        return params
+        return fit, P
 
-    start = params
-    params = solve(start, P, Lw, w)
+    params, P = solve(w)
     if params[4] > 1.0:
         # A projection reads the tilt low, never high: a scale above 1 is the kinematic
         # constants' error leaking into it, so the scale is held at 1 and they are refitted.
-        w = w.copy()
-        w[4] = 1e6
-        Lw = L * w[:, None]
-        P = Lw.T @ Lw
-        params = solve(start, P, Lw, w)
+        params, P = solve(np.where(np.arange(5) == 4, SCALE_HELD_WEIGHT, w))
     fitted, J = model(params)
     c, k, a, d0, scale = params
     resid = y - fitted
